@@ -1,0 +1,206 @@
+"""The ``cartesio`` command line (typer + rich)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+from rich.tree import Tree
+
+from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.runtime.loop import RunStats
+from cartesio_cli.session import RobotSource, Session
+from cartesio_cli.stack.loader import load_problem
+from cartesio_cli.stack.problem import Problem
+from cartesio_cli.tasks.base import Task
+from cartesio_cli.tasks.cartesian import CartesianTask
+
+app = typer.Typer(
+    help="Cartesian control of redundant, floating-base robots from a YAML stack.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+RobotOpt = Annotated[Path | None, typer.Option("--robot", help="Robot file (robots/<name>.yaml).")]
+UrdfOpt = Annotated[
+    str | None,
+    typer.Option("--urdf", help="URDF (path or package:// URI), instead of a robot file."),
+]
+SrdfOpt = Annotated[str | None, typer.Option("--srdf", help="SRDF to go with --urdf.")]
+FloatingOpt = Annotated[
+    bool, typer.Option("--floating-base", help="With --urdf: add a free-flyer root joint.")
+]
+HomeOpt = Annotated[
+    str | None, typer.Option("--home", help="With --srdf: group_state used as home posture.")
+]
+
+
+def _source(
+    robot: Path | None, urdf: str | None, srdf: str | None, floating: bool, home: str | None
+) -> RobotSource:
+    return RobotSource(robot_file=robot, urdf=urdf, srdf=srdf, floating_base=floating, home=home)
+
+
+def _print_warnings(problem: Problem) -> None:
+    for warning in problem.warnings:
+        err_console.print(f"[yellow]warning:[/] {warning}", highlight=False)
+
+
+def _describe(task: Task) -> str:
+    spec = task.spec
+    parts = [f"[bold]{task.label}[/]", f"[cyan]{spec.type}[/]"]
+    if isinstance(task, CartesianTask):
+        parts.append(f"{task.distal_link} in {task.base_link}")
+    elif spec.type == "Gaze":
+        parts.append(f"{spec.distal_link} in {spec.base_link}")
+    elif spec.type == "Subtask":
+        parts.append(f"of {spec.subtask_of}")
+    parts.append(f"rows {len(task.rows)}/{task.full_size}")
+    parts.append(f"λ {task.lambda_:g}")
+    w = np.unique(task.weights)
+    parts.append(f"w {w[0]:g}" if w.size == 1 else f"w {w.min():g}..{w.max():g}")
+    if not task.active:
+        parts.append("[dim](inactive)[/]")
+    return "  ".join(parts)
+
+
+def _hierarchy(problem: Problem, robot: RobotModel, controller: IkController) -> Tree:
+    base = "floating base" if robot.floating_base else "fixed base"
+    tree = Tree(
+        f"[bold]{problem.source or 'stack'}[/] — robot [bold]{robot.config.name}[/] "
+        f"({base}, {len(robot.joint_names)} joints, nv {robot.nv})"
+    )
+    for i, level in enumerate(controller.levels):
+        branch = tree.add(f"[magenta]level {i}[/] (priority {'highest' if i == 0 else i})")
+        for task in level:
+            branch.add(_describe(task))
+    if controller.equalities or controller.bounds:
+        branch = tree.add("[magenta]constraints[/]")
+        for task in controller.equalities:
+            branch.add(_describe(task) + "  [dim](equality)[/]")
+        for bound in controller.bounds:
+            branch.add(f"[bold]{bound.label}[/]  [cyan]{bound.kind}[/]  [dim](bounds)[/]")
+    options = problem.solver_options
+    tree.add(
+        f"[magenta]solver[/] ihqp on {options.back_end}, regularization {options.regularization:g}"
+    )
+    return tree
+
+
+@app.command()
+def check(
+    stack: Annotated[Path, typer.Argument(help="Stack file (CartesI/O problem description).")],
+    robot: RobotOpt = None,
+    urdf: UrdfOpt = None,
+    srdf: SrdfOpt = None,
+    floating_base: FloatingOpt = False,
+    home: HomeOpt = None,
+) -> None:
+    """Validate a stack against its robot and print its hierarchy."""
+    problem = load_problem(stack)
+    _print_warnings(problem)
+    model = RobotModel(_source(robot, urdf, srdf, floating_base, home).config(problem))
+    controller = IkController(model, problem)
+    console.print(_hierarchy(problem, model, controller))
+    console.print("[green]stack is valid[/]")
+
+
+def _error_columns(task: Task) -> tuple[str, str]:
+    e = task.e[task.rows]
+    if isinstance(task, CartesianTask):
+        lin = [r for r in task.rows if r < 3]
+        ang = [r for r in task.rows if r >= 3]
+        pos = f"{np.linalg.norm(task.e[lin]) * 1e3:.3f} mm" if lin else "-"
+        rot = f"{np.linalg.norm(task.e[ang]) * 1e3:.3f} mrad" if ang else "-"
+        return pos, rot
+    if task.spec.type == "Com":
+        return f"{np.linalg.norm(e) * 1e3:.3f} mm", "-"
+    unit = "rad" if task.spec.type in ("Postural", "Gaze") else ""
+    return f"{np.linalg.norm(e):.4f} {unit}".strip(), "-"
+
+
+def _summary(session: Session, stats: RunStats, duration: float, rate: float) -> None:
+    table = Table(title=f"{session.robot.config.name}: {duration:g} s at {rate:g} Hz")
+    table.add_column("level")
+    table.add_column("task")
+    table.add_column("type")
+    table.add_column("position / error", justify="right")
+    table.add_column("orientation", justify="right")
+    for i, level in enumerate(session.controller.levels):
+        for task in level:
+            table.add_row(str(i), task.label, task.spec.type, *_error_columns(task))
+    console.print(table)
+    median, p99, worst = stats.percentiles_us()
+    timing = Table(title="per tick (kinematics + build + solve + integrate)")
+    for col in ("ticks", "median", "p99", "max", "QP levels", "position limit", "velocity limit"):
+        timing.add_column(col, justify="right")
+    timing.add_row(
+        str(len(stats.tick_times)),
+        f"{median:.0f} µs",
+        f"{p99:.0f} µs",
+        f"{worst:.0f} µs",
+        f"{stats.qp_levels}",
+        _violations(stats.position_violations),
+        _violations(stats.velocity_violations),
+    )
+    console.print(timing)
+    bad = {k: v for k, v in stats.statuses.items() if k != "ok"}
+    if bad:
+        console.print(f"[yellow]solver:[/] {bad} ticks; first: {'; '.join(stats.messages)}")
+    else:
+        console.print("[green]solver: every tick solved[/]")
+
+
+def _violations(count: int) -> str:
+    return "[green]0 violations[/]" if count == 0 else f"[red]{count} violations[/]"
+
+
+@app.command()
+def run(
+    stack: Annotated[Path, typer.Argument(help="Stack file.")],
+    duration: Annotated[float, typer.Option(help="Control time to run, seconds.")] = 5.0,
+    rate: Annotated[float, typer.Option(help="Control rate, Hz.")] = 1000.0,
+    backend: Annotated[str, typer.Option(help="kinematic or mujoco.")] = "kinematic",
+    feedback: Annotated[
+        bool, typer.Option("--feedback", help="Feed the measured state back (closed loop).")
+    ] = False,
+    robot: RobotOpt = None,
+    urdf: UrdfOpt = None,
+    srdf: SrdfOpt = None,
+    floating_base: FloatingOpt = False,
+    home: HomeOpt = None,
+) -> None:
+    """Run the stack's controller on a backend and print a summary."""
+    if duration <= 0:
+        raise CartesioError(f"--duration must be positive, got {duration}")
+    session = Session.build(
+        stack, _source(robot, urdf, srdf, floating_base, home), rate, backend, feedback
+    )
+    _print_warnings(session.problem)
+    console.print(_hierarchy(session.problem, session.robot, session.controller))
+    with console.status(f"running {duration:g} s on the {backend} backend..."):
+        stats = session.loop.run(duration)
+    _summary(session, stats, duration, rate)
+
+
+def main() -> None:
+    """Console entry point: user errors print one line, never a traceback."""
+    try:
+        app()
+    except CartesioError as exc:
+        err_console.print(f"[bold red]error:[/] {exc.format()}", highlight=False)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

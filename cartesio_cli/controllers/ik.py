@@ -1,0 +1,130 @@
+"""The configurable IK controller: a stack of tasks solved as a hierarchical QP each tick."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.solver.hqp import HierarchicalQp, HqpResult, LevelProblem
+from cartesio_cli.stack.problem import Problem, TaskSpec
+from cartesio_cli.tasks.base import Task
+from cartesio_cli.tasks.factory import TaskFactory
+from cartesio_cli.tasks.limits import BoundConstraint
+
+
+class _LevelBuffer:
+    """Preallocated rows of one level; an inactive task keeps its rows with zero weight."""
+
+    def __init__(self, tasks: list[Task], nv: int) -> None:
+        self.tasks = tasks
+        m = sum(len(t.rows) for t in tasks)
+        self.problem = LevelProblem(np.zeros((m, nv)), np.zeros(m), np.zeros(m))
+        starts = np.cumsum([0] + [len(t.rows) for t in tasks])
+        self.slices = [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)]
+
+    def fill(self, dt: float, tick: int) -> None:
+        p = self.problem
+        for task, rows in zip(self.tasks, self.slices, strict=True):
+            if task.active:
+                task.update(dt, tick)
+                p.A[rows] = task.A
+                p.b[rows] = task.b
+                p.w[rows] = task.weights
+            else:
+                p.w[rows] = 0.0
+
+
+class IkController:
+    """Velocity-level hierarchical IK for a :class:`Problem` on a :class:`RobotModel`.
+
+    Call :meth:`solve` after ``robot.update(q)``; it returns joint velocities (size nv) that
+    respect every bound, priority by priority. The controller never returns NaN: a failed
+    solve gives zero velocity (or, if only a lower level failed, the higher levels' solution).
+    """
+
+    name = "ik"
+
+    def __init__(self, robot: RobotModel, problem: Problem, dt: float = 0.001) -> None:
+        self.robot = robot
+        self.problem = problem
+        self.dt = dt
+        specs: dict[str, TaskSpec] = {t.label: t for t in problem.all_tasks()}
+        factory = TaskFactory(robot, specs)
+        self.levels: list[list[Task]] = [
+            [factory.task(s) for s in lv.tasks] for lv in problem.levels
+        ]
+        self.bounds: list[BoundConstraint] = []
+        self.equalities: list[Task] = []
+        for spec in problem.constraints:
+            if spec.is_constraint_type:
+                self.bounds.append(factory.bound(spec))
+            else:
+                self.equalities.append(factory.task(spec))
+        self.regularizers = [factory.task(s) for s in problem.regularization_tasks]
+        # Subtask parents that are not in the stack are built too: list them last.
+        self.tasks: dict[str, Task] = factory.tasks
+        options = problem.solver_options
+        self.solver = HierarchicalQp(
+            robot.nv, options.back_end, options.regularization, options.tolerance
+        )
+        # Tasks listed under ``constraints`` are equalities above every level: they form a
+        # leading level, so they are kept exactly whenever the bounds allow it.
+        solved_levels = ([self.equalities] if self.equalities else []) + self.levels
+        self._buffers = [_LevelBuffer(tasks, robot.nv) for tasks in solved_levels]
+        self._reg_buffer = _LevelBuffer(self.regularizers, robot.nv) if self.regularizers else None
+        self.lb = np.empty(robot.nv)
+        self.ub = np.empty(robot.nv)
+        self.tick = 0
+        self.last_result = HqpResult(np.zeros(robot.nv))
+
+    def task(self, label: str) -> Task:
+        """The task with this label (or name)."""
+        if label in self.tasks:
+            return self.tasks[label]
+        for task in self.tasks.values():
+            if task.name == label:
+                return task
+        from cartesio_cli.errors import unknown_name_error
+
+        raise unknown_name_error("task", label, list(self.tasks))
+
+    def compute_bounds(self) -> None:
+        """Intersect every bound constraint into ``lb``/``ub`` for the current state."""
+        self.lb.fill(-np.inf)
+        self.ub.fill(np.inf)
+        for bound in self.bounds:
+            if bound.active:
+                bound.apply(self.lb, self.ub, self.dt)
+        crossed = self.lb > self.ub
+        if crossed.any():
+            # Beyond a position limit: move back no faster than the velocity limit allows.
+            lo, hi = self.lb[crossed], self.ub[crossed]
+            safe = np.where(np.abs(lo) < np.abs(hi), lo, hi)
+            self.lb[crossed] = safe
+            self.ub[crossed] = safe
+
+    def solve(self) -> HqpResult:
+        """Solve the stack for the robot's current state."""
+        self.tick += 1
+        dt, tick = self.dt, self.tick
+        for buffer in self._buffers:
+            buffer.fill(dt, tick)
+        self.compute_bounds()
+        regularizer = None
+        if self._reg_buffer is not None:
+            self._reg_buffer.fill(dt, tick)
+            regularizer = self._reg_buffer.problem
+        result = self.solver.solve(
+            [b.problem for b in self._buffers],
+            self.lb,
+            self.ub,
+            regularizer=regularizer,
+            hard_first_level=bool(self.equalities),
+        )
+        self.last_result = result
+        return result
+
+    def reset(self) -> None:
+        """Make the robot's current state every task's reference."""
+        for task in self.tasks.values():
+            task.reset_reference()

@@ -1,0 +1,535 @@
+"""Reference generation for Cartesian tasks: an online jerk-limited filter and timed waypoints.
+
+Conventions shared by everything in this module:
+
+* poses are ``pinocchio.SE3`` expressed in the world (base) frame, times are in seconds;
+* a *twist* is a 6-vector ``[v, w]``: ``v`` is the time derivative of the pose translation and
+  ``w`` the angular velocity, both expressed in the world frame (Pinocchio's
+  ``LOCAL_WORLD_ALIGNED`` convention); accelerations are the time derivatives of that twist.
+
+Orientation is never interpolated with Euler angles.  Rotations are parameterised by a
+rotation vector relative to an anchor rotation ``R0`` (``R = exp3(r) R0`` in the filter,
+``R = R_i exp3(phi)`` on the waypoint segment that starts at waypoint ``i``).  The anchor is
+the current orientation when the motion is planned, so the goal's rotation vector is a ``log3``
+and has norm <= pi: every rotation takes the short way and stays far from the singularity of
+the parameterisation (``|r| = 2 pi``).  The SO(3) Jacobians map the rotation-vector rates to
+angular velocity and back, so velocity and acceleration stay continuous when re-anchoring.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+import ruckig
+
+__all__ = ["LimitViolation", "MotionLimits", "OnlinePoseFilter", "WaypointTrajectory"]
+
+Vector = npt.NDArray[np.float64]
+
+_DOFS = 6
+_ZERO6 = [0.0] * _DOFS
+_MAX_ANGULAR_DRIFT = 0.002  # re-anchor when rotation-vector and angular rates differ this much
+_RATE_STEP = 1e-5  # rotation-vector step [rad] of the Jacobian-rate central difference
+_LIMIT_TOLERANCE = 1e-9  # relative slack of check_limits (rounding, not a margin)
+
+
+@dataclass
+class MotionLimits:
+    """Per-axis kinematic limits of a Cartesian reference.
+
+    Every value bounds each world-frame component (not the Euclidean norm) of the reference,
+    so a diagonal motion may reach ``sqrt(3)`` times the limit in norm.  Linear values are in
+    m/s, m/s^2 and m/s^3.  Angular values (rad/s, rad/s^2, rad/s^3) bound the derivatives of
+    the rotation vector moved by the planner: they equal the angular velocity, acceleration and
+    jerk exactly for rotations about a fixed axis (e.g. any move started at rest) and bound
+    them approximately otherwise (the angular speed never exceeds the rotation-vector speed).
+    """
+
+    max_linear_velocity: float = 1.0
+    max_linear_acceleration: float = 10.0
+    max_linear_jerk: float = 100.0
+    max_angular_velocity: float = 1.0
+    max_angular_acceleration: float = 10.0
+    max_angular_jerk: float = 100.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first field that is not a finite positive number."""
+        for field in fields(self):
+            value = getattr(self, field.name)
+            number = value if isinstance(value, int | float) and not isinstance(value, bool) else 0
+            if not (math.isfinite(number) and number > 0):
+                raise ValueError(
+                    f"MotionLimits.{field.name} must be a finite positive number, got {value!r}"
+                )
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    """A peak of a :class:`WaypointTrajectory` above one of its :class:`MotionLimits`."""
+
+    limit_name: str
+    """Name of the exceeded ``MotionLimits`` field, e.g. ``"max_linear_velocity"``."""
+    peak: float
+    """Largest absolute world-frame component found."""
+    limit: float
+    """The limit value."""
+    time: float
+    """Absolute time of the peak [s]."""
+
+    def __str__(self) -> str:
+        return (
+            f"{self.limit_name} exceeded: peak {self.peak:.4g} > limit {self.limit:.4g}"
+            f" at t = {self.time:.3f} s"
+        )
+
+
+def _left_jacobian(phi: Vector) -> Vector:
+    """SO(3) left Jacobian: ``d/dt exp3(phi) = [J_l(phi) phi_dot]_x exp3(phi)``."""
+    return np.asarray(pin.Jexp3(-phi))
+
+
+def _right_jacobian(phi: Vector) -> Vector:
+    """SO(3) right Jacobian: ``d/dt exp3(phi) = exp3(phi) [J_r(phi) phi_dot]_x``."""
+    return np.asarray(pin.Jexp3(phi))
+
+
+def _jacobian_rate(jacobian: Callable[[Vector], Vector], phi: Vector, phi_dot: Vector) -> Vector:
+    """``(d/dt jacobian(phi(t))) @ phi_dot``, by a central difference along ``phi_dot``."""
+    speed = float(np.linalg.norm(phi_dot))
+    if speed < 1e-12:
+        return np.zeros(3)
+    h = _RATE_STEP / speed
+    return np.asarray(
+        (jacobian(phi + h * phi_dot) - jacobian(phi - h * phi_dot)) @ phi_dot / (2.0 * h)
+    )
+
+
+def _orthonormalized(rotation: Vector) -> Vector:
+    """The rotation matrix nearest ``rotation`` (removes accumulated rounding)."""
+    return np.asarray(pin.Quaternion(rotation).normalized().matrix())
+
+
+class OnlinePoseFilter:
+    """Jerk-limited, time-optimal online filter of a pose reference, built on Ruckig.
+
+    Ruckig moves six coordinates: the world position and the rotation vector ``r`` of the
+    reference orientation ``R = exp3(r) R0`` about an anchor rotation ``R0``.  Whenever a
+    target is set (or :meth:`brake` is called) the anchor becomes the current reference
+    orientation, the current angular velocity and acceleration become the rotation-vector
+    rates (exact at ``r = 0``) and the target becomes ``log3(R_target R0^T)``, whose norm is
+    <= pi: the short way.  Retargeting while moving keeps velocity and acceleration continuous.
+
+    For a rotation about a fixed axis (any move from rest when Ruckig can phase-synchronise
+    it, e.g. with the default limits) ``r`` stays on that axis and its rates *are* the angular
+    velocity and acceleration.  On curved rotations they drift apart as ``|r|`` grows, so the
+    filter re-anchors (and Ruckig replans from the same state) whenever they differ by more
+    than 0.2 % of the limits.  See :class:`MotionLimits` for what the limits bound.
+
+    Typical use, once per control period::
+
+        filt = OnlinePoseFilter(0.001, MotionLimits(), robot_pose)
+        filt.set_target(goal)          # any time, also while moving
+        reference = filt.step()        # then feed reference and filt.velocity() to the task
+    """
+
+    def __init__(self, dt: float, limits: MotionLimits, initial: pin.SE3) -> None:
+        """Create a filter at rest at ``initial``, advancing ``dt`` seconds per :meth:`step`."""
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite positive number, got {dt!r}")
+        self._dt = float(dt)
+        self._otg = ruckig.Ruckig(_DOFS, self._dt)
+        self._input = ruckig.InputParameter(_DOFS)
+        self._output = ruckig.OutputParameter(_DOFS)
+        self._limits = MotionLimits()
+        self._anchor: Vector = np.eye(3)
+        self._reference = pin.SE3.Identity()
+        self._twist: Vector = np.zeros(_DOFS)
+        self._acceleration: Vector = np.zeros(_DOFS)
+        self._target: pin.SE3 | None = None
+        self._settled = True
+        self.set_limits(limits)
+        self.reset(initial)
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self._dt
+
+    @property
+    def limits(self) -> MotionLimits:
+        """A copy of the limits in use (change them with :meth:`set_limits`)."""
+        return replace(self._limits)
+
+    def set_limits(self, limits: MotionLimits) -> None:
+        """Use new limits from the next :meth:`step` on (the current motion is replanned)."""
+        limits.validate()
+        self._limits = replace(limits)
+        self._input.max_velocity = [limits.max_linear_velocity] * 3 + [
+            limits.max_angular_velocity
+        ] * 3
+        self._input.max_acceleration = [limits.max_linear_acceleration] * 3 + [
+            limits.max_angular_acceleration
+        ] * 3
+        self._input.max_jerk = [limits.max_linear_jerk] * 3 + [limits.max_angular_jerk] * 3
+
+    def reset(self, pose: pin.SE3) -> None:
+        """Jump to ``pose`` and hold it at rest (zero velocity and acceleration)."""
+        self._anchor = _orthonormalized(pose.rotation)
+        self._reference = pin.SE3(self._anchor, np.array(pose.translation, dtype=float))
+        self._twist = np.zeros(_DOFS)
+        self._acceleration = np.zeros(_DOFS)
+        self._target = pin.SE3(self._reference)
+        state = [*self._reference.translation, 0.0, 0.0, 0.0]
+        self._input.current_position = state
+        self._input.current_velocity = _ZERO6
+        self._input.current_acceleration = _ZERO6
+        self._input.target_position = state
+        self._start_move(ruckig.ControlInterface.Position)
+        self._otg.reset()
+        self._settled = True
+
+    def set_target(self, pose: pin.SE3) -> None:
+        """Move to ``pose`` (reached at rest), continuing smoothly from the current motion."""
+        self._target = pin.SE3(pose)
+        self._start_move(ruckig.ControlInterface.Position)
+
+    def brake(self) -> None:
+        """Decelerate to rest as fast as the acceleration and jerk limits allow, then hold.
+
+        Uses Ruckig's velocity interface with a zero target velocity; :meth:`set_target`
+        starts moving again.
+        """
+        self._target = None
+        self._start_move(ruckig.ControlInterface.Velocity)
+
+    def step(self) -> pin.SE3:
+        """Advance one control period and return the new reference pose."""
+        self._settled = self._update() == ruckig.Result.Finished
+        self._output.pass_to_input(self._input)
+        self._read_state()
+        if not self._settled and self._angular_drift() > _MAX_ANGULAR_DRIFT:
+            self._reanchor()
+        return self.pose()
+
+    def pose(self) -> pin.SE3:
+        """A copy of the current reference pose."""
+        return pin.SE3(self._reference)
+
+    def velocity(self) -> Vector:
+        """Twist ``[v, w]`` of the reference (world frame, see the module docstring)."""
+        return self._twist.copy()
+
+    def acceleration(self) -> Vector:
+        """Time derivative of :meth:`velocity`."""
+        return self._acceleration.copy()
+
+    def is_settled(self) -> bool:
+        """True once the reference is at rest at its target (or stopped after :meth:`brake`).
+
+        Updated by :meth:`step`; false right after :meth:`set_target` or :meth:`brake`.
+        """
+        return self._settled
+
+    def _start_move(self, interface: ruckig.ControlInterface) -> None:
+        """Plan a new move to rest (at the target for the position interface) from now."""
+        self._input.control_interface = interface
+        self._input.synchronization = ruckig.Synchronization.Phase
+        self._input.target_velocity = _ZERO6
+        self._input.target_acceleration = _ZERO6
+        self._reanchor()
+        self._settled = False
+
+    def _update(self) -> ruckig.Result:
+        """One Ruckig update; falls back to unsynchronised DoFs if synchronisation fails.
+
+        Ruckig's time synchronisation very rarely fails numerically on states reached while
+        moving; each DoF is then planned alone (still limited and smooth) until the next move.
+        """
+        try:
+            result = self._otg.update(self._input, self._output)
+        except ruckig.RuckigError:
+            if self._input.synchronization == ruckig.Synchronization.No:
+                raise
+            self._input.synchronization = ruckig.Synchronization.No
+            result = self._otg.update(self._input, self._output)
+        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+            raise RuntimeError(f"Ruckig could not compute the pose trajectory: {result}")
+        return result
+
+    def _read_state(self) -> None:
+        """Reference pose, twist and acceleration from the Ruckig state."""
+        position = np.array(self._input.current_position)
+        velocity = np.array(self._input.current_velocity)
+        acceleration = np.array(self._input.current_acceleration)
+        r, r_dot = position[3:], velocity[3:]
+        jacobian = _left_jacobian(r)
+        self._reference.translation = position[:3]
+        self._reference.rotation = pin.exp3(r) @ self._anchor
+        velocity[3:] = jacobian @ r_dot
+        acceleration[3:] = jacobian @ acceleration[3:] + _jacobian_rate(_left_jacobian, r, r_dot)
+        self._twist, self._acceleration = velocity, acceleration
+
+    def _angular_drift(self) -> float:
+        """Largest gap between angular and rotation-vector rates, relative to the limits."""
+        velocity_gap = np.abs(self._twist[3:] - self._input.current_velocity[3:]).max()
+        acceleration_gap = np.abs(
+            self._acceleration[3:] - self._input.current_acceleration[3:]
+        ).max()
+        return float(
+            max(
+                velocity_gap / self._limits.max_angular_velocity,
+                acceleration_gap / self._limits.max_angular_acceleration,
+            )
+        )
+
+    def _reanchor(self) -> None:
+        """Make the current reference orientation the anchor (``r = 0``) without moving.
+
+        At ``r = 0`` the left Jacobian is the identity and its rate term vanishes, so the
+        world angular velocity and acceleration become the rotation-vector rates.
+        """
+        self._anchor = _orthonormalized(self._reference.rotation)
+        state = self._input
+        state.current_position = [*state.current_position[:3], 0.0, 0.0, 0.0]
+        state.current_velocity = self._twist.tolist()
+        state.current_acceleration = self._acceleration.tolist()
+        if self._target is not None:
+            rotation_vector = pin.log3(self._target.rotation @ self._anchor.T)
+            state.target_position = [*self._target.translation, *rotation_vector]
+
+
+@dataclass(frozen=True)
+class _Segment:
+    """Quintic from one knot to the next: columns are position then local rotation vector."""
+
+    start_time: float
+    duration: float
+    rotation: Vector  # orientation of the segment's first knot
+    coefficients: Vector  # (6 powers, 6 coordinates)
+
+
+_POWERS = np.arange(6.0)
+_FIRST = np.arange(1.0, 6.0)  # d/dt of tau^k is k tau^(k-1)
+_SECOND = np.arange(2.0, 6.0) * np.arange(1.0, 5.0)
+
+
+def _quintic(
+    start: tuple[Vector, Vector, Vector], end: tuple[Vector, Vector, Vector], h: float
+) -> Vector:
+    """Coefficients of the quintic matching (value, rate, acceleration) at 0 and ``h``."""
+    p0, v0, a0 = start
+    p1, v1, a1 = end
+    dp = p1 - p0
+    c3 = (20 * dp - (8 * v1 + 12 * v0) * h - (3 * a0 - a1) * h**2) / (2 * h**3)
+    c4 = (-30 * dp + (14 * v1 + 16 * v0) * h + (3 * a0 - 2 * a1) * h**2) / (2 * h**4)
+    c5 = (12 * dp - 6 * (v1 + v0) * h - (a0 - a1) * h**2) / (2 * h**5)
+    return np.array([p0, v0, a0 / 2, c3, c4, c5])
+
+
+def _relative_times(waypoints: Sequence[tuple[float, pin.SE3]]) -> Vector:
+    """Waypoint times, checked to be finite, positive and strictly increasing."""
+    if not waypoints:
+        raise ValueError("a WaypointTrajectory needs at least one waypoint")
+    previous = 0.0
+    for index, (time, pose) in enumerate(waypoints):
+        if not isinstance(pose, pin.SE3):
+            raise TypeError(f"waypoint {index}: pose must be a pinocchio.SE3, got {pose!r}")
+        if not (math.isfinite(time) and time > previous):
+            after = "0" if index == 0 else f"the time of waypoint {index - 1} ({previous})"
+            raise ValueError(
+                f"waypoint {index}: time {time!r} (relative to start_time) must be "
+                f"finite and greater than {after}"
+            )
+        previous = time
+    return np.array([time for time, _ in waypoints], dtype=float)
+
+
+def _knot_rates(
+    segment_rates: Vector, durations: Vector, stop_at_waypoints: bool
+) -> tuple[Vector, Vector]:
+    """Velocity and acceleration at every knot (zero at both ends), per world component.
+
+    At an intermediate knot they are those of the parabola through the knot and its two
+    neighbours, except that a component whose direction reverses (or that holds still on
+    either side) is brought to rest there, which avoids overshoot.
+    """
+    velocities = np.zeros((len(durations) + 1, _DOFS))
+    accelerations = np.zeros_like(velocities)
+    if stop_at_waypoints or len(durations) < 2:
+        return velocities, accelerations
+    before, after = segment_rates[:-1], segment_rates[1:]
+    h0, h1 = durations[:-1, None], durations[1:, None]
+    moving_on = before * after > 0
+    velocities[1:-1] = np.where(moving_on, (h1 * before + h0 * after) / (h0 + h1), 0.0)
+    accelerations[1:-1] = np.where(moving_on, 2 * (after - before) / (h0 + h1), 0.0)
+    return velocities, accelerations
+
+
+class WaypointTrajectory:
+    """A C2-smooth pose trajectory through timed waypoints, from rest to rest.
+
+    Every waypoint is passed exactly at its time.  Positions follow one quintic per segment.
+    The orientation on the segment from waypoint ``i`` to ``i + 1`` is ``R_i exp3(phi(t))``
+    where ``phi`` is a quintic from 0 to ``log3(R_i^T R_{i+1})`` (norm <= pi, the short way);
+    its end conditions are mapped through the SO(3) right Jacobian so that angular velocity
+    and acceleration are continuous at the waypoints.  The velocity at an intermediate
+    waypoint is a time-weighted average of the adjacent segments' mean velocities (per world
+    component, zero where that component reverses); ``stop_at_waypoints`` stops at each one.
+
+    Waypoint times are relative to ``start_time``; :meth:`sample` takes absolute times.
+    Limits are only checked, never enforced: see :meth:`check_limits`.
+    """
+
+    def __init__(
+        self,
+        waypoints: Sequence[tuple[float, pin.SE3]],
+        start: pin.SE3,
+        start_time: float,
+        limits: MotionLimits | None = None,
+        stop_at_waypoints: bool = False,
+    ) -> None:
+        """Plan from ``start`` at rest at ``start_time`` through ``waypoints``.
+
+        ``waypoints`` holds ``(time, pose)`` pairs with times relative to ``start_time``,
+        strictly increasing and > 0; a ``ValueError`` names the first offending index.
+        """
+        times = _relative_times(waypoints)
+        if not math.isfinite(start_time):
+            raise ValueError(f"start_time must be finite, got {start_time!r}")
+        if limits is not None:
+            limits.validate()
+        self._limits = None if limits is None else replace(limits)
+        self._poses = [pin.SE3(start), *(pin.SE3(pose) for _, pose in waypoints)]
+        self._knot_times = (float(start_time) + np.concatenate(([0.0], times))).tolist()
+        durations = np.diff(np.concatenate(([0.0], times)))
+        rates = np.array(
+            [
+                np.concatenate((b.translation - a.translation, pin.log3(b.rotation @ a.rotation.T)))
+                / h
+                for a, b, h in zip(self._poses[:-1], self._poses[1:], durations, strict=True)
+            ]
+        )
+        velocities, accelerations = _knot_rates(rates, durations, stop_at_waypoints)
+        self._segments = [
+            self._segment(i, float(h), velocities, accelerations) for i, h in enumerate(durations)
+        ]
+
+    def _segment(
+        self, index: int, duration: float, velocities: Vector, accelerations: Vector
+    ) -> _Segment:
+        """Quintic of segment ``index`` from world-frame knot velocities and accelerations."""
+        first, last = self._poses[index], self._poses[index + 1]
+        phi_end = pin.log3(first.rotation.T @ last.rotation)
+        # Start: phi = 0, where phi_dot and phi_ddot are the body angular velocity/acceleration.
+        start_rates = first.rotation.T @ velocities[index, 3:]
+        start_accelerations = first.rotation.T @ accelerations[index, 3:]
+        # End: body angular velocity w = J_r(phi) phi_dot, acceleration J_r phi_ddot + J_r' phi_dot.
+        jacobian = _right_jacobian(phi_end)
+        end_rates = np.linalg.solve(jacobian, last.rotation.T @ velocities[index + 1, 3:])
+        end_accelerations = np.linalg.solve(
+            jacobian,
+            last.rotation.T @ accelerations[index + 1, 3:]
+            - _jacobian_rate(_right_jacobian, phi_end, end_rates),
+        )
+        start = (
+            np.concatenate((first.translation, np.zeros(3))),
+            np.concatenate((velocities[index, :3], start_rates)),
+            np.concatenate((accelerations[index, :3], start_accelerations)),
+        )
+        end = (
+            np.concatenate((last.translation, phi_end)),
+            np.concatenate((velocities[index + 1, :3], end_rates)),
+            np.concatenate((accelerations[index + 1, :3], end_accelerations)),
+        )
+        coefficients = _quintic(start, end, duration)
+        return _Segment(self._knot_times[index], duration, first.rotation.copy(), coefficients)
+
+    @property
+    def start_time(self) -> float:
+        """Absolute time of the start pose [s]."""
+        return float(self._knot_times[0])
+
+    @property
+    def end_time(self) -> float:
+        """Absolute time of the last waypoint [s]."""
+        return float(self._knot_times[-1])
+
+    @property
+    def waypoint_times(self) -> list[float]:
+        """Absolute times of the waypoints [s]."""
+        return list(self._knot_times[1:])
+
+    def segment_index(self, t: float) -> int:
+        """Index of the segment active at absolute time ``t`` (segment ``i`` ends at waypoint
+        ``i``), clamped to the first/last segment before the start/after the end."""
+        index = bisect_right(self._knot_times, t) - 1
+        return min(max(index, 0), len(self._segments) - 1)
+
+    def sample(self, t: float) -> tuple[pin.SE3, Vector]:
+        """Pose and world-frame twist ``[v, w]`` at absolute time ``t``.
+
+        Before the start this is the start pose, after the end the last waypoint, both at rest.
+        """
+        pose, twist, _ = self._evaluate(t, with_acceleration=False)
+        return pose, twist
+
+    def check_limits(self, samples_per_segment: int = 200) -> list[LimitViolation]:
+        """Peaks above the limits given at construction (empty if none is exceeded).
+
+        Peaks are the largest absolute world-frame components of the linear/angular velocity
+        and acceleration, found by sampling each segment.  Raises ``ValueError`` if the
+        trajectory was built without limits.
+        """
+        if self._limits is None:
+            raise ValueError("check_limits() needs the trajectory to be built with limits")
+        names = (
+            "max_linear_velocity",
+            "max_angular_velocity",
+            "max_linear_acceleration",
+            "max_angular_acceleration",
+        )
+        peaks = dict.fromkeys(names, (0.0, self.start_time))
+        for segment in self._segments:
+            end = segment.start_time + segment.duration
+            for t in np.linspace(segment.start_time, end, samples_per_segment + 1):
+                _, twist, acceleration = self._evaluate(float(t), with_acceleration=True)
+                values = (twist[:3], twist[3:], acceleration[:3], acceleration[3:])
+                for name, value in zip(names, values, strict=True):
+                    peak = float(np.max(np.abs(value)))
+                    if peak > peaks[name][0]:
+                        peaks[name] = (peak, float(t))
+        violations = []
+        for name, (peak, time) in peaks.items():
+            limit = float(getattr(self._limits, name))
+            if peak > limit * (1 + _LIMIT_TOLERANCE):
+                violations.append(LimitViolation(name, peak, limit, time))
+        return violations
+
+    def _evaluate(self, t: float, with_acceleration: bool) -> tuple[pin.SE3, Vector, Vector]:
+        """Pose, twist and (if asked, else zeros) acceleration at absolute time ``t``."""
+        acceleration = np.zeros(_DOFS)
+        if t <= self._knot_times[0]:
+            return pin.SE3(self._poses[0]), np.zeros(_DOFS), acceleration
+        if t >= self._knot_times[-1]:
+            return pin.SE3(self._poses[-1]), np.zeros(_DOFS), acceleration
+        segment = self._segments[self.segment_index(t)]
+        tau = t - segment.start_time
+        powers = tau**_POWERS
+        value = powers @ segment.coefficients
+        rate = (_FIRST * powers[:5]) @ segment.coefficients[1:]
+        phi, phi_dot = value[3:], rate[3:]
+        jacobian = _left_jacobian(phi)
+        # w = R_i J_l(phi) phi_dot, since R = R_i exp3(phi) and R_i is constant on the segment.
+        twist = np.concatenate((rate[:3], segment.rotation @ (jacobian @ phi_dot)))
+        pose = pin.SE3(segment.rotation @ pin.exp3(phi), value[:3])
+        if with_acceleration:
+            second = (_SECOND * powers[:4]) @ segment.coefficients[2:]
+            angular = jacobian @ second[3:] + _jacobian_rate(_left_jacobian, phi, phi_dot)
+            acceleration = np.concatenate((second[:3], segment.rotation @ angular))
+        return pose, twist, acceleration

@@ -1,0 +1,144 @@
+"""Robot files (``robots/<name>.yaml``): where the URDF/SRDF come from and how to use them.
+
+Keys (all but ``urdf`` optional)::
+
+    name: centauro
+    urdf: package://example-robot-data/robots/centauro_description/urdf/centauro.urdf
+    srdf: package://example-robot-data/robots/centauro_description/srdf/centauro.srdf
+    floating_base: true          # add a free-flyer root joint
+    home: homing_nominal         # SRDF group_state used as the default posture
+    home_overrides: {j_arm1_4: -2.0}
+    exclude_joints: [neck_velodyne]   # passive/sensor joints, locked at home
+    continuous_joints: [j_wheel_1]    # revolute joints without position limits
+    position_limits: {knee_pitch_1: [-2.0, 0.5]}   # override URDF limits
+    velocity_limits: {j_wheel_1: 10.0}             # or one number for every joint
+    ground_frames: [contact_1, contact_2]          # floating base placed with these on z = 0
+    mujoco: {...}                # simulation options (read by the MuJoCo backend)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.robot.resources import resolve_uri
+
+_KNOWN_KEYS = {
+    "name",
+    "urdf",
+    "srdf",
+    "floating_base",
+    "home",
+    "home_overrides",
+    "exclude_joints",
+    "continuous_joints",
+    "position_limits",
+    "velocity_limits",
+    "ground_frames",
+    "mujoco",
+    "scene",
+}
+
+
+@dataclass
+class RobotConfig:
+    """A validated robot file (or the equivalent built from ``--urdf/--srdf`` flags)."""
+
+    urdf: Path
+    srdf: Path | None = None
+    name: str = "robot"
+    floating_base: bool = False
+    home: str | None = None
+    home_overrides: dict[str, float] = field(default_factory=dict)
+    exclude_joints: list[str] = field(default_factory=list)
+    continuous_joints: list[str] = field(default_factory=list)
+    position_limits: dict[str, tuple[float, float]] = field(default_factory=dict)
+    velocity_limits: dict[str, float] | float | None = None
+    ground_frames: list[str] = field(default_factory=list)
+    mujoco: dict[str, Any] = field(default_factory=dict)
+    scene: list[dict[str, Any]] = field(default_factory=list)
+    source: Path | None = None
+
+    @classmethod
+    def load(cls, path: str | Path) -> RobotConfig:
+        """Read and validate a robot YAML file."""
+        path = Path(path)
+        if not path.exists():
+            raise CartesioError("robot file not found", file=path)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            line = mark.line + 1 if mark is not None else None
+            raise CartesioError(f"invalid YAML: {exc}", file=path, line=line) from None
+        if not isinstance(data, dict):
+            raise CartesioError("a robot file must be a mapping of keys", file=path)
+        return cls.from_dict(data, base_dir=path.parent, source=path)
+
+    @classmethod
+    def from_dict(
+        cls, data: dict[str, Any], base_dir: Path | None = None, source: Path | None = None
+    ) -> RobotConfig:
+        """Validate a robot description given as a mapping."""
+        where = {"file": source}
+        for key in data:
+            if key not in _KNOWN_KEYS:
+                raise CartesioError(
+                    "unknown key",
+                    key=str(key),
+                    suggestions=close_matches(str(key), _KNOWN_KEYS),
+                    **where,  # type: ignore[arg-type]
+                )
+        if "urdf" not in data:
+            raise CartesioError("missing required key", key="urdf", file=source)
+
+        def resolve(key: str) -> Path:
+            try:
+                return resolve_uri(str(data[key]), base_dir)
+            except CartesioError as exc:
+                raise CartesioError(exc.message, key=key, file=source) from None
+
+        def typed(key: str, kind: type | tuple[type, ...], default: Any) -> Any:
+            value = data.get(key, default)
+            if value is not None and not isinstance(value, kind):
+                raise CartesioError(
+                    f"expected {_kind_name(kind)}, got {value!r}", key=key, file=source
+                )
+            return value
+
+        limits: dict[str, tuple[float, float]] = {}
+        for joint, pair in (typed("position_limits", dict, {}) or {}).items():
+            if not (isinstance(pair, list | tuple) and len(pair) == 2 and pair[0] <= pair[1]):
+                raise CartesioError(
+                    f"joint '{joint}': expected [min, max] with min <= max, got {pair!r}",
+                    key="position_limits",
+                    file=source,
+                )
+            limits[str(joint)] = (float(pair[0]), float(pair[1]))
+        vel = typed("velocity_limits", (dict, int, float), None)
+        return cls(
+            urdf=resolve("urdf"),
+            srdf=resolve("srdf") if data.get("srdf") else None,
+            name=str(data.get("name", source.stem if source else "robot")),
+            floating_base=bool(typed("floating_base", bool, False)),
+            home=typed("home", str, None),
+            home_overrides={str(k): float(v) for k, v in typed("home_overrides", dict, {}).items()},
+            exclude_joints=[str(j) for j in typed("exclude_joints", list, [])],
+            continuous_joints=[str(j) for j in typed("continuous_joints", list, [])],
+            position_limits=limits,
+            velocity_limits=vel,
+            ground_frames=[str(f) for f in typed("ground_frames", list, [])],
+            mujoco=typed("mujoco", dict, {}),
+            scene=typed("scene", list, []),
+            source=source,
+        )
+
+
+def _kind_name(kind: type | tuple[type, ...]) -> str:
+    names = {dict: "a mapping", list: "a list", str: "a string", bool: "true/false"}
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    return " or ".join(names.get(k, k.__name__) for k in kinds)

@@ -1,0 +1,105 @@
+"""The control loop: one tick reads the robot, updates references, solves and commands."""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cartesio_cli.backends.base import Backend
+from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.interface.targets import TargetSchedule
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.solver.hqp import HqpResult
+
+
+@dataclass
+class RunStats:
+    """What a run measured: per-tick compute time, limit violations, solver outcomes."""
+
+    tick_times: list[float] = field(default_factory=list)
+    position_violations: int = 0
+    velocity_violations: int = 0
+    statuses: dict[str, int] = field(default_factory=dict)
+    qp_levels: int = 0
+    messages: list[str] = field(default_factory=list)
+
+    def record(self, result: HqpResult, seconds: float) -> None:
+        """Account for one tick."""
+        self.tick_times.append(seconds)
+        self.statuses[result.status] = self.statuses.get(result.status, 0) + 1
+        self.qp_levels += sum(1 for s in result.level_status if s != "closed-form")
+        if result.message and len(self.messages) < 5:
+            self.messages.append(result.message)
+
+    def percentiles_us(self) -> tuple[float, float, float]:
+        """Median, p99 and max tick time in microseconds."""
+        t = np.asarray(self.tick_times) * 1e6
+        if t.size == 0:
+            return (0.0, 0.0, 0.0)
+        return float(np.median(t)), float(np.percentile(t, 99)), float(t.max())
+
+
+class ControlLoop:
+    """Runs the controller against a backend at a fixed period (as fast as possible).
+
+    One tick (timed): read the state, update the model, advance the target schedule, solve
+    the hierarchy, integrate the velocities into the commanded configuration, write it.
+    With ``feedback`` the measured state is fed back; otherwise the loop integrates its own
+    command (open loop, as CartesI/O does on a position-controlled robot).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        controller: IkController,
+        backend: Backend,
+        dt: float,
+        schedule: TargetSchedule | None = None,
+        feedback: bool = False,
+    ) -> None:
+        self.robot = robot
+        self.controller = controller
+        self.backend = backend
+        self.dt = dt
+        self.schedule = schedule
+        self.feedback = feedback
+        self.time = 0.0
+        self.q = backend.read().q.copy()
+        self.v = np.zeros(robot.nv)
+        self.stats = RunStats()
+
+    def tick(self) -> HqpResult:
+        """One control period."""
+        start = _time.perf_counter()
+        if self.feedback:
+            state = self.backend.read()
+            self.q = state.q.copy()
+        self.robot.update(self.q)
+        if self.schedule is not None:
+            self.schedule.update(self.time)
+        result = self.controller.solve()
+        self.v = result.x
+        self.q = self.robot.integrate(self.q, self.v, self.dt)
+        self.backend.write(self.q, self.v)
+        elapsed = _time.perf_counter() - start
+        self.backend.step(self.dt)
+        self.time += self.dt
+        pos, vel = self.robot.limit_violation(self.q, self.v)
+        self.stats.position_violations += pos
+        self.stats.velocity_violations += vel
+        self.stats.record(result, elapsed)
+        return result
+
+    def run(
+        self, duration: float, on_tick: Callable[[ControlLoop], None] | None = None
+    ) -> RunStats:
+        """Run for ``duration`` seconds of control time."""
+        for _ in range(int(round(duration / self.dt))):
+            self.tick()
+            if on_tick is not None:
+                on_tick(self)
+        self.robot.update(self.q)
+        return self.stats

@@ -1,0 +1,95 @@
+"""Composition root: files and flags -> robot, problem, controller, backend and loop.
+
+Every face (CLI, tests, later the REPL and ROS server) builds its objects through here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from cartesio_cli.backends.base import Backend
+from cartesio_cli.backends.kinematic import KinematicBackend
+from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.interface.targets import TargetSchedule
+from cartesio_cli.robot.config import RobotConfig
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.runtime.loop import ControlLoop
+from cartesio_cli.stack.loader import load_problem
+from cartesio_cli.stack.problem import Problem
+
+
+@dataclass
+class RobotSource:
+    """Where the robot comes from: a robot file, or a bare URDF (+ SRDF)."""
+
+    robot_file: Path | None = None
+    urdf: str | None = None
+    srdf: str | None = None
+    floating_base: bool = False
+    home: str | None = None
+
+    def config(self, problem: Problem | None = None) -> RobotConfig:
+        """The robot configuration, falling back to the stack's ``robot:`` key."""
+        if self.urdf is not None:
+            data: dict[str, object] = {"urdf": self.urdf, "floating_base": self.floating_base}
+            if self.srdf is not None:
+                data["srdf"] = self.srdf
+            if self.home is not None:
+                data["home"] = self.home
+            return RobotConfig.from_dict(data, base_dir=Path.cwd())
+        path = self.robot_file or (problem.robot if problem is not None else None)
+        if path is None:
+            where = problem.source if problem is not None else None
+            raise CartesioError(
+                "no robot given: add 'robot: <robot file>' to the stack, or pass --robot FILE "
+                "or --urdf FILE [--srdf FILE] [--floating-base]",
+                file=where,
+            )
+        return RobotConfig.load(path)
+
+
+@dataclass
+class Session:
+    """Everything needed to run a stack."""
+
+    problem: Problem
+    robot: RobotModel
+    controller: IkController
+    backend: Backend
+    loop: ControlLoop
+
+    @classmethod
+    def build(
+        cls,
+        stack: str | Path | Problem,
+        robot: RobotSource | None = None,
+        rate: float = 1000.0,
+        backend: str = "kinematic",
+        feedback: bool = False,
+    ) -> Session:
+        """Load the stack and the robot, build the controller and the chosen backend."""
+        if rate <= 0:
+            raise CartesioError(f"the control rate must be positive, got {rate}")
+        problem = stack if isinstance(stack, Problem) else load_problem(stack)
+        model = RobotModel((robot or RobotSource()).config(problem))
+        dt = 1.0 / rate
+        controller = IkController(model, problem, dt)
+        schedule = TargetSchedule(controller.tasks, problem.targets) if problem.targets else None
+        robot_backend = make_backend(backend, model)
+        loop = ControlLoop(model, controller, robot_backend, dt, schedule, feedback=feedback)
+        return cls(problem, model, controller, robot_backend, loop)
+
+
+def make_backend(name: str, robot: RobotModel) -> Backend:
+    """A backend by name: ``kinematic`` or ``mujoco``."""
+    if name == "kinematic":
+        return KinematicBackend(robot.q_home, robot.nv)
+    if name == "mujoco":
+        try:
+            from cartesio_cli.backends.mujoco import MujocoBackend
+        except ImportError as exc:
+            raise CartesioError(f"the MuJoCo backend is not available: {exc}") from None
+        return MujocoBackend(robot)
+    raise CartesioError(f"unknown backend '{name}' (available: kinematic, mujoco)")

@@ -1,0 +1,235 @@
+"""Hierarchical QP (iHQP): a cascade of QPs, one per priority level.
+
+Level ``i`` solves::
+
+    min_x  ‖A_i x − b_i‖²_W + ε‖x‖²
+    s.t.   x_l <= x <= x_u,  h_l <= G x <= h_u,
+           A_j x = A_j x*_j  for every higher level j.
+
+The higher-level equalities are eliminated: with ``N`` an orthonormal basis of the null space
+of every row fixed so far, level ``i`` optimises ``z`` in ``x = x*_{i-1} + N z``. This is the
+same feasible set as stacking every ``A_j x = A_j x*_j``, without redundant or rank-deficient
+rows (conflicting and singular levels stay well posed), and each level has fewer unknowns.
+
+Each level is first solved in closed form (a Cholesky solve of ``NᵀPN``); when that optimum
+already satisfies the bounds and inequalities it *is* the QP optimum (the problem is convex),
+so the QP back-end only runs for levels where a bound is active.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import lapack
+
+from cartesio_cli.solver.backends import QpBackend, QpResult, make_backend
+
+
+@dataclass
+class LevelProblem:
+    """The rows of one priority level: minimise ``‖W^½ (A x − b)‖²``."""
+
+    A: np.ndarray
+    b: np.ndarray
+    w: np.ndarray
+
+
+@dataclass
+class HqpResult:
+    """Outcome of one hierarchical solve.
+
+    ``status`` is ``ok``; ``degraded`` when a lower level failed and the solution of the
+    levels above it is returned; ``failed`` or ``infeasible`` (the command is zero velocity).
+    ``level_status`` says per level how it was solved (``closed-form``, the QP status, ...).
+    """
+
+    x: np.ndarray
+    status: str = "ok"
+    message: str = ""
+    level_status: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """Whether every level was solved."""
+        return self.status == "ok"
+
+
+class HierarchicalQp:
+    """Solves a list of :class:`LevelProblem` by strict priority, reusing solver objects."""
+
+    def __init__(
+        self,
+        nv: int,
+        back_end: str = "piqp",
+        regularization: float = 1e-6,
+        tolerance: float = 1e-9,
+        rank_tolerance: float = 1e-9,
+        always_qp: bool = False,
+    ) -> None:
+        self.nv = nv
+        self.backend: QpBackend = make_backend(back_end, tolerance)
+        # An active-set solver for the degenerate QPs an interior-point method can fail on
+        # (bounds pinning a level to a point): a level is retried on it before giving up.
+        self.fallback: QpBackend | None = (
+            make_backend("daqp", tolerance) if back_end != "daqp" else None
+        )
+        self.regularization = regularization
+        self.rank_tolerance = rank_tolerance
+        self.bound_tolerance = 1e-12
+        self.equality_tolerance = 1e-6
+        self.always_qp = always_qp
+        self._eye = np.eye(nv)
+        self._empty_rows = np.zeros((0, nv))
+        self._empty = np.zeros(0)
+
+    def solve(
+        self,
+        levels: list[LevelProblem],
+        x_l: np.ndarray,
+        x_u: np.ndarray,
+        G: np.ndarray | None = None,
+        h_l: np.ndarray | None = None,
+        h_u: np.ndarray | None = None,
+        regularizer: LevelProblem | None = None,
+        hard_first_level: bool = False,
+    ) -> HqpResult:
+        """Solve the hierarchy; never returns NaN (failure gives a safe command).
+
+        With ``hard_first_level`` the first level holds equality constraints: if the bounds
+        leave no way to satisfy them, the result is ``infeasible`` with zero velocity.
+        """
+        nv = self.nv
+        G = self._empty_rows if G is None else G
+        h_l = self._empty if h_l is None else h_l
+        h_u = self._empty if h_u is None else h_u
+        P_reg, c_reg = self._regularization_terms(regularizer)
+        null: np.ndarray | None = None  # basis of the free directions; None means all of R^nv
+        x = np.zeros(nv)
+        statuses: list[str] = []
+        for i, level in enumerate(levels):
+            if null is not None and null.shape[1] == 0:
+                statuses.append("skipped (no freedom left)")
+                continue
+            # Reduced problem in z (x = x_prev + N z): ½ zᵀHz + gᵀz.
+            AN = level.A if null is None else level.A @ null
+            WAN = AN * level.w[:, None]
+            grad = level.A.T @ (level.w * (level.A @ x - level.b)) + P_reg @ x + c_reg
+            if null is None:
+                H, g = AN.T @ WAN + P_reg, grad
+            else:
+                H, g = AN.T @ WAN + null.T @ P_reg @ null, null.T @ grad
+            z = None if self.always_qp else self._closed_form(H, g)
+            x_new = None if z is None else (x + z if null is None else x + null @ z)
+            if x_new is not None and self._feasible(x_new, x_l, x_u, G, h_l, h_u):
+                statuses.append("closed-form")
+            else:
+                res = self._qp(i, H, g, null, x, x_l, x_u, G, h_l, h_u)
+                statuses.append(res.status)
+                if not res.ok:
+                    if i == 0:
+                        return HqpResult(np.zeros(nv), "failed", f"level 0: {res.status}", statuses)
+                    return HqpResult(x, "degraded", f"level {i}: {res.status}", statuses)
+                step = res.x if null is None else null @ res.x
+                # Interior-point solutions sit within the solver tolerance of active bounds:
+                # project so that a bound is never exceeded, even by 1e-9.
+                x_new = np.clip(x + step, x_l, x_u)
+            x = x_new
+            if i == 0 and hard_first_level:
+                residual = float(np.abs(level.A @ x - level.b)[level.w > 0].max(initial=0.0))
+                if residual > self.equality_tolerance:
+                    return HqpResult(
+                        np.zeros(nv),
+                        "infeasible",
+                        f"equality constraints violated by {residual:.3g} within the bounds",
+                        statuses,
+                    )
+            if i + 1 < len(levels):
+                null = self._shrink_null_space(null, AN[level.w > 0])
+        return HqpResult(x, "ok", "", statuses)
+
+    # ------------------------------------------------------------------ pieces
+    def _closed_form(self, H: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+        """Minimiser of ½zᵀHz + gᵀz (H positive definite), or None if the solve fails."""
+        _, z, info = lapack.dposv(H, -g)
+        if info != 0 or not np.all(np.isfinite(z)):
+            return None
+        return z
+
+    def _qp(
+        self,
+        slot: int,
+        H: np.ndarray,
+        g: np.ndarray,
+        null: np.ndarray | None,
+        x: np.ndarray,
+        x_l: np.ndarray,
+        x_u: np.ndarray,
+        G: np.ndarray,
+        h_l: np.ndarray,
+        h_u: np.ndarray,
+    ) -> QpResult:
+        """The level's QP in the step ``z``: box bounds at the top level, rows below it."""
+        none = self._empty_rows[:, : H.shape[0]]
+        if null is None:
+            gx = G @ x
+            args = (H, g, none, self._empty, G, h_l - gx, h_u - gx, x_l - x, x_u - x)
+        else:
+            rows = np.vstack([null, G @ null]) if G.shape[0] else null
+            lower = np.concatenate([x_l - x, h_l - G @ x])
+            upper = np.concatenate([x_u - x, h_u - G @ x])
+            free = np.full(H.shape[0], np.inf)
+            args = (H, g, none, self._empty, rows, lower, upper, -free, free)
+        result = self.backend.solve(slot, *args)
+        if result.ok or self.fallback is None:
+            return result
+        retry = self.fallback.solve(slot, *args)
+        retry.status = f"{result.status} -> {self.fallback.name} {retry.status}"
+        return retry
+
+    def _feasible(
+        self,
+        x: np.ndarray,
+        x_l: np.ndarray,
+        x_u: np.ndarray,
+        G: np.ndarray,
+        h_l: np.ndarray,
+        h_u: np.ndarray,
+    ) -> bool:
+        tol = self.bound_tolerance
+        if np.any(x < x_l - tol) or np.any(x > x_u + tol):
+            return False
+        if G.shape[0]:
+            gx = G @ x
+            return not (np.any(gx < h_l - tol) or np.any(gx > h_u + tol))
+        return True
+
+    def _regularization_terms(
+        self, regularizer: LevelProblem | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        eps = self.regularization
+        if regularizer is None:
+            return eps * self._eye, np.zeros(self.nv)
+        Aw = regularizer.A * regularizer.w[:, None]
+        P = eps * (regularizer.A.T @ Aw) + 1e-12 * self._eye
+        return P, -eps * (Aw.T @ regularizer.b)
+
+    def _shrink_null_space(self, null: np.ndarray | None, AN: np.ndarray) -> np.ndarray:
+        """Remove from ``N`` the directions the rows ``AN`` (in z coordinates) now fix."""
+        r = self.nv if null is None else null.shape[1]
+        if AN.shape[0] == 0:
+            return self._eye if null is None else null
+        # Rank-revealing QR with column pivoting of ANᵀ (r × m): the first `rank` columns of
+        # the complete Q span the fixed directions, the remaining ones the null space.
+        qr, _, tau, _, info = lapack.dgeqp3(np.asfortranarray(AN.T))
+        k = min(qr.shape)
+        diag = np.abs(np.diag(qr)[:k])
+        scale = max(1.0, float(np.abs(AN).max(initial=0.0)))
+        rank = int(np.count_nonzero(diag > self.rank_tolerance * scale))
+        if info != 0 or rank == 0:
+            return self._eye if null is None else null
+        square = np.zeros((r, r), order="F")
+        square[:, :k] = qr[:, :k]
+        q, _, _ = lapack.dorgqr(square, tau[:k])
+        complement = q[:, rank:]
+        return complement if null is None else null @ complement

@@ -1,0 +1,172 @@
+"""The problem description: task specifications, levels and the whole stack.
+
+A :class:`Problem` is what a stack YAML file means. It can also be written in Python with
+OpenSoT's "Math of Tasks" operators::
+
+    problem = (wheels / (left_arm + right_arm) / 0.1 * postural) << joint_limits << vel_limits
+    problem = (arm % [0, 1, 2]) / postural          # a subset of rows
+
+``/`` stacks levels by hard priority, ``+`` sums tasks inside a level (soft priority),
+``*`` scales a task's weight, ``%`` selects rows and ``<<`` adds a constraint.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cartesio_cli.errors import CartesioError
+
+TASK_TYPES = ("Cartesian", "Com", "Postural", "Gaze", "Subtask")
+CONSTRAINT_TYPES = ("JointLimits", "VelocityLimits")
+
+Weight = float | list[float] | dict[str, float]
+
+
+@dataclass
+class TaskSpec:
+    """One task or constraint as described in a stack (validated for types, not for a robot).
+
+    ``lines`` maps each YAML key to its line, so that errors found later, when the task is
+    built against a robot, can still name the file and line.
+    """
+
+    label: str
+    type: str
+    name: str = ""
+    active: bool = True
+    lambda_: float = 1.0
+    weight: Weight = 1.0
+    indices: list[int] | None = None
+    remove_indices: list[int] | None = None
+    disabled_joints: list[str] | None = None
+    enabled_joints: list[str] | None = None
+    base_link: str = "world"
+    distal_link: str | None = None
+    orientation_gain: float = 1.0
+    limits: Any = None
+    bound_scaling: float = 1.0
+    subtask_of: str | None = None
+    file: Path | None = None
+    line: int | None = None
+    lines: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            self.name = self.label
+
+    @property
+    def is_constraint_type(self) -> bool:
+        """Whether this is a bound-type constraint (joint or velocity limits)."""
+        return self.type in CONSTRAINT_TYPES
+
+    def error(self, message: str, key: str | None = None, **kw: Any) -> CartesioError:
+        """A :class:`CartesioError` located at this task (and key) in its file."""
+        line = self.lines.get(key, self.line) if key else self.line
+        return CartesioError(message, file=self.file, line=line, task=self.label, key=key, **kw)
+
+    # ------------------------------------------------------------------ Math of Tasks
+    def __add__(self, other: TaskSpec | Level) -> Level:
+        return Level([self]) + other
+
+    def __truediv__(self, other: TaskSpec | Level | Problem) -> Problem:
+        return Problem.of(self) / other
+
+    def __rmul__(self, weight: float) -> TaskSpec:
+        return self.__mul__(weight)
+
+    def __mul__(self, weight: float) -> TaskSpec:
+        scaled = copy.deepcopy(self)
+        if isinstance(scaled.weight, dict):
+            scaled.weight = {k: v * weight for k, v in scaled.weight.items()}
+        elif isinstance(scaled.weight, list):
+            scaled.weight = [w * weight for w in scaled.weight]
+        else:
+            scaled.weight = scaled.weight * weight
+        return scaled
+
+    def __mod__(self, indices: list[int]) -> TaskSpec:
+        subset = copy.deepcopy(self)
+        subset.indices = list(indices)
+        return subset
+
+    def __lshift__(self, constraint: TaskSpec) -> Problem:
+        return Problem.of(self) << constraint
+
+
+@dataclass
+class Level:
+    """Tasks of equal hard priority, traded off by their weights."""
+
+    tasks: list[TaskSpec]
+
+    def __add__(self, other: TaskSpec | Level) -> Level:
+        more = other.tasks if isinstance(other, Level) else [other]
+        return Level(self.tasks + more)
+
+    def __truediv__(self, other: TaskSpec | Level | Problem) -> Problem:
+        return Problem.of(self) / other
+
+    def __lshift__(self, constraint: TaskSpec) -> Problem:
+        return Problem.of(self) << constraint
+
+
+@dataclass
+class SolverOptions:
+    """``solver_options`` of a stack."""
+
+    regularization: float = 1e-6
+    back_end: str = "piqp"
+    front_end: str = "ihqp"
+    tolerance: float = 1e-9
+
+
+@dataclass
+class Problem:
+    """A validated stack: hard-priority levels, constraints and solver options."""
+
+    levels: list[Level]
+    constraints: list[TaskSpec] = field(default_factory=list)
+    regularization_tasks: list[TaskSpec] = field(default_factory=list)
+    solver_options: SolverOptions = field(default_factory=SolverOptions)
+    robot: Path | None = None
+    targets: dict[str, dict[str, Any]] = field(default_factory=dict)
+    source: Path | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    @classmethod
+    def of(cls, item: TaskSpec | Level | Problem) -> Problem:
+        """Wrap a task, a level or a problem into a problem."""
+        if isinstance(item, Problem):
+            return item
+        return cls(levels=[item if isinstance(item, Level) else Level([item])])
+
+    def __truediv__(self, other: TaskSpec | Level | Problem) -> Problem:
+        below = Problem.of(other)
+        return Problem(
+            levels=self.levels + below.levels,
+            constraints=self.constraints + below.constraints,
+            solver_options=self.solver_options,
+        )
+
+    def __lshift__(self, constraint: TaskSpec) -> Problem:
+        return Problem(
+            levels=self.levels,
+            constraints=self.constraints + [constraint],
+            regularization_tasks=self.regularization_tasks,
+            solver_options=self.solver_options,
+        )
+
+    def all_tasks(self) -> list[TaskSpec]:
+        """Every task and constraint spec, levels first."""
+        return (
+            [t for lv in self.levels for t in lv.tasks]
+            + self.constraints
+            + [t for t in self.regularization_tasks]
+        )
+
+    def task_labels(self) -> list[str]:
+        """Labels of every task in the levels, in priority order."""
+        return [t.label for lv in self.levels for t in lv.tasks]

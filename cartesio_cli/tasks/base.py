@@ -1,0 +1,137 @@
+"""Common machinery of velocity-level tasks: ``A v ≈ b`` with row and joint selection."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.model import FLOATING_BASE_NAMES, RobotModel
+from cartesio_cli.stack.problem import TaskSpec
+
+
+class Task(ABC):
+    """A task of ``full_size`` rows, solved for joint velocities ``v`` (size nv).
+
+    Each tick, :meth:`compute` fills the full Jacobian ``J``, the error ``e`` and the
+    feed-forward velocity ``v_ff``; :meth:`update` turns them into the rows the solver sees::
+
+        A = J[rows] (masked joints zeroed),   b = v_ff[rows] + (lambda / dt) * gains * e[rows]
+
+    ``lambda`` keeps CartesI/O's meaning: the fraction of the error corrected in one period.
+    """
+
+    kind = "Task"
+    full_size = 0
+
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        self.spec = spec
+        self.robot = robot
+        self.name = spec.name
+        self.label = spec.label
+        self.active = spec.active
+        self.lambda_ = spec.lambda_
+        self.J = np.zeros((self.full_size, robot.nv))
+        self.e = np.zeros(self.full_size)
+        self.v_ff = np.zeros(self.full_size)
+        self.gains = np.ones(self.full_size)
+        self.rows = self._select_rows()
+        self.column_mask = self._select_columns()
+        self.weights = self._weights()
+        m = len(self.rows)
+        self.A = np.zeros((m, robot.nv))
+        self.b = np.zeros(m)
+        self._tick = -1
+
+    # ------------------------------------------------------------------ setup helpers
+    def _select_rows(self) -> np.ndarray:
+        spec, n = self.spec, self.full_size
+        chosen = spec.indices if spec.indices is not None else None
+        removed = spec.remove_indices or []
+        key = "indices" if spec.indices is not None else "remove_indices"
+        for i in (chosen or []) + removed:
+            if not 0 <= i < n:
+                raise spec.error(f"index {i} out of range for a {self.kind} task of size {n}", key)
+        if chosen is not None:
+            if len(set(chosen)) != len(chosen):
+                raise spec.error(f"repeated index in {chosen}", key)
+            return np.array(chosen, dtype=int)
+        return np.array([i for i in range(n) if i not in removed], dtype=int)
+
+    def _joint_indices(self, names: list[str], key: str) -> list[int]:
+        try:
+            return [self.robot.dof_index(j) for j in names]
+        except CartesioError as exc:
+            raise self.spec.error(exc.message, key, suggestions=exc.suggestions) from None
+
+    def _select_columns(self) -> np.ndarray | None:
+        """Boolean mask of the velocity entries this task may use, or ``None`` for all."""
+        spec = self.spec
+        if spec.enabled_joints is not None:
+            mask = np.zeros(self.robot.nv, dtype=bool)
+            mask[self._joint_indices(spec.enabled_joints, "enabled_joints")] = True
+            return mask
+        if spec.disabled_joints is not None:
+            mask = np.ones(self.robot.nv, dtype=bool)
+            mask[self._joint_indices(spec.disabled_joints, "disabled_joints")] = False
+            return mask
+        return None
+
+    def _weights(self) -> np.ndarray:
+        w = self.spec.weight
+        if isinstance(w, list):
+            if len(w) not in (self.full_size, len(self.rows)):
+                raise self.spec.error(
+                    f"weight has {len(w)} entries, the task has {self.full_size} "
+                    f"({len(self.rows)} selected)",
+                    "weight",
+                )
+            full = np.asarray(w, dtype=float)
+            return full[self.rows] if len(w) == self.full_size else full
+        if isinstance(w, dict):
+            raise self.spec.error(
+                "a joint -> weight map is only allowed for Postural tasks", "weight"
+            )
+        return np.full(len(self.rows), float(w))
+
+    def check_link(self, key: str, name: str | None) -> int:
+        """Frame id of a link named by the spec's ``key``, with a clear error if unknown."""
+        assert name is not None
+        try:
+            return self.robot.frame_id(name)
+        except CartesioError as exc:
+            raise self.spec.error(exc.message, key, suggestions=exc.suggestions) from None
+
+    # ------------------------------------------------------------------ per tick
+    @abstractmethod
+    def compute(self) -> None:
+        """Fill ``J``, ``e`` and ``v_ff`` from the robot's current state."""
+
+    def refresh(self, tick: int) -> None:
+        """Run :meth:`compute` once per tick (tasks may be shared by subtasks)."""
+        if self._tick != tick:
+            self._tick = tick
+            self.compute()
+
+    def update(self, dt: float, tick: int) -> None:
+        """Compute the task for this tick and assemble ``A`` and ``b``."""
+        self.refresh(tick)
+        rows = self.rows
+        np.take(self.J, rows, axis=0, out=self.A)
+        if self.column_mask is not None:
+            self.A[:, ~self.column_mask] = 0.0
+        gain = self.lambda_ / dt
+        self.b[:] = self.v_ff[rows] + gain * self.gains[rows] * self.e[rows]
+
+    def error_norm(self) -> float:
+        """Norm of the selected rows of the task error."""
+        return float(np.linalg.norm(self.e[self.rows]))
+
+    def reset_reference(self) -> None:  # noqa: B027 - optional hook
+        """Make the current state the reference (hold)."""
+
+
+def floating_base_mask(robot: RobotModel) -> np.ndarray:
+    """Boolean mask over velocities: True for the floating-base entries."""
+    return np.array([n in FLOATING_BASE_NAMES for n in robot.dof_names], dtype=bool)

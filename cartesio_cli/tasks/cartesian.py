@@ -1,0 +1,59 @@
+"""Cartesian pose task: a link's 6-D pose relative to a base link (or the world)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.tasks.base import Task
+
+
+class CartesianTask(Task):
+    """Pose of ``distal_link`` in ``base_link``; rows are [linear xyz, angular xyz].
+
+    The error is expressed in the base frame: position ``p_ref - p`` and orientation
+    ``log3(R_ref Rᵀ)`` (the rotation vector from the current to the reference orientation),
+    scaled by ``orientation_gain``.
+    """
+
+    kind = "Cartesian"
+    full_size = 6
+
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        super().__init__(spec, robot)
+        self.distal_id = self.check_link("distal_link", spec.distal_link)
+        self.base_id = self.check_link("base_link", spec.base_link)
+        if self.distal_id == self.base_id:
+            raise spec.error("distal_link and base_link are the same frame", "distal_link")
+        self.distal_link = spec.distal_link or ""
+        self.base_link = spec.base_link
+        self.gains[3:] = spec.orientation_gain
+        self.reference = self.current_pose()
+        self.velocity_reference = np.zeros(6)
+
+    def current_pose(self) -> pin.SE3:
+        """Pose of the distal link in the base frame for the robot's current state."""
+        return self.robot.pose(self.distal_id, self.base_id)
+
+    def set_base(self, base_link: str) -> None:
+        """Express the task in another base link, keeping the reference still in the world."""
+        new_id = self.check_link("base_link", base_link)
+        robot = self.robot
+        world_ref = robot.pose(self.base_id, -1) * self.reference
+        self.base_id, self.base_link = new_id, base_link
+        self.reference = robot.pose(new_id, -1).actInv(world_ref)
+
+    def reset_reference(self) -> None:
+        self.reference = self.current_pose()
+        self.velocity_reference[:] = 0.0
+
+    def compute(self) -> None:
+        robot = self.robot
+        self.J[:] = robot.jacobian(self.distal_id, self.base_id)
+        pose = robot.pose(self.distal_id, self.base_id)
+        ref = self.reference
+        self.e[:3] = ref.translation - pose.translation
+        self.e[3:] = pin.log3(ref.rotation @ pose.rotation.T)
+        self.v_ff[:] = self.velocity_reference

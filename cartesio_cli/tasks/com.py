@@ -1,0 +1,30 @@
+"""Centre-of-mass task (world frame)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.tasks.base import Task
+
+
+class ComTask(Task):
+    """Position of the centre of mass in the world; rows x, y, z."""
+
+    kind = "Com"
+    full_size = 3
+
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        super().__init__(spec, robot)
+        self.reference = robot.com()
+        self.velocity_reference = np.zeros(3)
+
+    def reset_reference(self) -> None:
+        self.reference = self.robot.com()
+        self.velocity_reference[:] = 0.0
+
+    def compute(self) -> None:
+        self.J[:] = self.robot.com_jacobian()
+        self.e[:] = self.reference - self.robot.com()
+        self.v_ff[:] = self.velocity_reference

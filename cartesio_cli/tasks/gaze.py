@@ -1,0 +1,54 @@
+"""Gaze task: point the x axis of a link (e.g. a camera or the head) at a target point."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.tasks.base import Task
+
+
+class GazeTask(Task):
+    """Two angular rows: rotate the link's x axis onto the direction of the target point.
+
+    The reference is a pose in the base frame whose translation is the point to look at
+    (as in CartesI/O); rotations about the gaze axis are left free.
+    """
+
+    kind = "Gaze"
+    full_size = 2
+
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        super().__init__(spec, robot)
+        self.distal_id = self.check_link("distal_link", spec.distal_link)
+        self.base_id = self.check_link("base_link", spec.base_link)
+        self.distal_link = spec.distal_link or ""
+        self.base_link = spec.base_link
+        self.reference = pin.SE3.Identity()
+        self.reset_reference()
+        self.velocity_reference = np.zeros(6)
+
+    def current_pose(self) -> pin.SE3:
+        """Pose of the gazing link in the base frame."""
+        return self.robot.pose(self.distal_id, self.base_id)
+
+    def reset_reference(self) -> None:
+        pose = self.current_pose()
+        self.reference = pin.SE3(np.eye(3), pose.translation + pose.rotation[:, 0])
+
+    def compute(self) -> None:
+        pose = self.current_pose()
+        axis = pose.rotation[:, 0]
+        to_target = self.reference.translation - pose.translation
+        distance = np.linalg.norm(to_target)
+        direction = to_target / distance if distance > 1e-9 else axis
+        cross = np.cross(axis, direction)
+        angle = np.arctan2(np.linalg.norm(cross), float(axis @ direction))
+        rot_err = cross / np.linalg.norm(cross) * angle if angle > 1e-12 else np.zeros(3)
+        # The two directions orthogonal to the gaze axis (the link's y and z axes).
+        plane = pose.rotation[:, 1:].T
+        jac = self.robot.jacobian(self.distal_id, self.base_id)[3:]
+        self.J[:] = plane @ jac
+        self.e[:] = plane @ rot_err

@@ -1,0 +1,50 @@
+"""Shared helpers: robots and controllers built from the shipped robot files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.robot import RobotConfig, RobotModel
+from cartesio_cli.stack import problem_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def robot(name: str) -> RobotModel:
+    """A fresh model of a shipped robot (robots/<name>.yaml)."""
+    return RobotModel(RobotConfig.load(ROOT / "robots" / f"{name}.yaml"))
+
+
+def controller(name: str, stack: dict[str, Any], dt: float = 1e-3) -> IkController:
+    """An IK controller for a stack given as a mapping (the YAML structure)."""
+    return IkController(robot(name), problem_from_dict(stack), dt)
+
+
+def run(ctl: IkController, ticks: int, check: Any = None) -> np.ndarray:
+    """Run ``ticks`` control periods on the kinematic model; ``check(ctl, x)`` after each."""
+    r = ctl.robot
+    q = r.q.copy()
+    for _ in range(ticks):
+        r.update(q)
+        result = ctl.solve()
+        assert result.ok, result.message
+        if check is not None:
+            check(ctl, result.x)
+        q = r.integrate(q, result.x, ctl.dt)
+    r.update(q)
+    return q
+
+
+@pytest.fixture
+def panda() -> RobotModel:
+    return robot("panda")
+
+
+@pytest.fixture
+def centauro() -> RobotModel:
+    return robot("centauro")

@@ -1,0 +1,349 @@
+"""Tests of the MuJoCo scene builder on real robots (CENTAURO, G1, Panda)."""
+
+from __future__ import annotations
+
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+mujoco = pytest.importorskip("mujoco")
+
+from cartesio_cli.backends.mujoco_scene import (  # noqa: E402
+    FREE_JOINT_NAME,
+    MujocoOptions,
+    SceneObject,
+    build_scene,
+    home_ctrl,
+    home_state,
+    joint_address_map,
+    resolve_package_uri,
+    scene_objects_from_list,
+    sensor_names,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+ERD = "package://example-robot-data/robots/"
+
+CENTAURO_YAML = """
+mujoco:
+  timestep: 0.001
+  integrator: implicitfast
+  armature: 0.05
+  joint_damping: 0.5
+  default_gains: {kp: 300, kv: 10}
+  gains:
+    - {joints: ["hip_.*", "knee_pitch_.*", "ankle_pitch_.*"], kp: 3000, kv: 60}
+    - {joints: ["ankle_yaw_.*"], kp: 500, kv: 10}
+    - {joints: ["torso_yaw", "j_arm._[1-4]"], kp: 1000, kv: 30}
+  wheel_joints: ["j_wheel_[1-4]"]
+  wheel_kv: 30
+  wheel_radius: 0.124
+  wheel_width: 0.03
+  contact: {friction: [1.0, 0.005, 0.0001], solref: [0.02, 1.0], condim: 3}
+  collision:
+    default: primitive
+    self_collision: false
+    links: [{links: ["wheel_[1-4]", "ball[12]"], mode: mesh}]
+  wrist_sensors: [ball1, ball2]
+  imu_link: imu_link
+"""
+
+G1_YAML = """
+mujoco:
+  timestep: 0.001
+  armature: 0.01
+  default_gains: {kp: 100, kv: 3}
+  gains:
+    - {joints: [".*_hip_.*", ".*_knee_joint"], kp: 500, kv: 15}
+    - {joints: [".*_ankle_.*"], kp: 300, kv: 10}
+    - {joints: ["waist_.*"], kp: 400, kv: 15}
+    - {joints: [".*_wrist_.*"], kp: 30, kv: 1}
+  contact: {friction: [1.0, 0.005, 0.0001], condim: 3}
+  collision:
+    default: primitive
+    self_collision: false
+    links: [{links: [".*_ankle_roll_link"], mode: mesh}]
+  foot_sensors: [left_ankle_roll_link, right_ankle_roll_link]
+  wrist_sensors: [left_wrist_yaw_link, right_wrist_yaw_link]
+  imu_link: imu_in_pelvis
+"""
+
+PANDA_YAML = """
+mujoco:
+  timestep: 0.001
+  armature: 0.1
+  gravity_compensation: true
+  default_gains: {kp: 2000, kv: 200}
+  gains:
+    - {joints: ["panda_joint[1-4]"], kp: 4500, kv: 450}
+    - {joints: ["panda_finger_joint[12]"], kp: 1000, kv: 50}
+  collision: {default: mesh, self_collision: false}
+  wrist_sensors: [panda_hand]
+"""
+
+G1_FALLBACK_HOME = {
+    f"{side}_{joint}": value
+    for side in ("left", "right")
+    for joint, value in (
+        ("hip_pitch_joint", -0.3),
+        ("knee_joint", 0.6),
+        ("ankle_pitch_joint", -0.3),
+    )
+}
+PANDA_HOME = {
+    "panda_joint2": -0.785398,
+    "panda_joint4": -2.35619,
+    "panda_joint6": 1.5707,
+    "panda_joint7": 0.785398,
+    "panda_finger_joint1": 0.001,
+}
+
+
+def _erd(rel: str) -> Path:
+    return Path(resolve_package_uri(ERD + rel, REPO))
+
+
+def _options(text: str) -> MujocoOptions:
+    return MujocoOptions.from_dict(yaml.safe_load(text)["mujoco"])
+
+
+def _srdf_home(path: Path, state: str) -> dict[str, float]:
+    for group_state in ET.parse(path).getroot().iter("group_state"):
+        if group_state.get("name") == state:
+            return {
+                j.get("name", ""): float(j.get("value", "0")) for j in group_state.iter("joint")
+            }
+    raise KeyError(state)
+
+
+def _simulate(model: Any, seconds: float, probe: Any = None, every: int = 100) -> Any:
+    """Run from the home keyframe holding ctrl; call ``probe(data)`` every ``every`` steps."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    for step in range(round(seconds / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+        if probe is not None and step % every == 0:
+            probe(data)
+    return data
+
+
+def _tilt_deg(data: Any, body: int) -> float:
+    return float(np.degrees(np.arccos(np.clip(data.xmat[body][8], -1.0, 1.0))))
+
+
+def _floor_contact_bodies(model: Any, data: Any) -> set[str]:
+    floor = model.geom("floor").id
+    bodies = set()
+    for contact in data.contact[: data.ncon]:
+        if floor in (contact.geom1, contact.geom2):
+            other = contact.geom2 if contact.geom1 == floor else contact.geom1
+            bodies.add(model.body(int(model.geom_bodyid[other])).name)
+    return bodies
+
+
+@pytest.fixture(scope="module")
+def centauro() -> tuple[Any, MujocoOptions]:
+    options = _options(CENTAURO_YAML)
+    home = _srdf_home(_erd("centauro_description/srdf/centauro.srdf"), "homing_nominal")
+    model = build_scene(_erd("centauro_description/urdf/centauro.urdf"), True, home, options)
+    return model, options
+
+
+# --------------------------------------------------------------------------- options
+
+
+def test_options_defaults_and_parsing() -> None:
+    assert MujocoOptions.from_dict(None).timestep == 0.001
+    options = _options(CENTAURO_YAML)
+    assert options.gains_for("knee_pitch_2").kp == 3000
+    assert options.gains_for("j_arm1_5").kp == 300  # default
+    assert options.is_wheel("j_wheel_3") and not options.is_wheel("ankle_yaw_3")
+    assert options.collision.mode_for("wheel_1") == "mesh"
+    assert options.collision.mode_for("knee_1") == "primitive"
+    assert MujocoOptions.from_dict({"collision": "none"}).collision.default == "none"
+
+
+@pytest.mark.parametrize(
+    ("section", "key"),
+    [
+        ({"timestep": "fast"}, "timestep"),
+        ({"tiemstep": 0.001}, "tiemstep"),
+        ({"gains": [{"joints": ["a"], "kq": 1}]}, "kq"),
+        ({"gains": [{"kp": 1}]}, "joints"),
+        ({"wheel_joints": "j_wheel_(["}, "wheel_joints"),
+        ({"collision": {"default": "meshes"}}, "collision.default"),
+        ({"contact": {"condim": 2}}, "contact.condim"),
+        ({"visual_meshes": 1}, "visual_meshes"),
+    ],
+)
+def test_options_errors_name_the_key(section: dict[str, Any], key: str) -> None:
+    with pytest.raises(ValueError, match=key.replace("(", r"\(").replace("[", r"\[")):
+        MujocoOptions.from_dict(section)
+
+
+def test_scene_objects_from_list() -> None:
+    objects = scene_objects_from_list(
+        [
+            {
+                "name": "crate",
+                "size": [0.2, 0.2, 0.2],
+                "mass": 3,
+                "pose": [1, 0, 0.1, 0, 0, 1.5708],
+            },
+            {
+                "name": "table",
+                "type": "table",
+                "size": [1, 0.6, 0.7],
+                "pose": [2, 0, 0],
+                "fixed": True,
+            },
+        ]
+    )
+    assert objects[0] == SceneObject(
+        name="crate", size=(0.2, 0.2, 0.2), mass=3.0, pos=(1.0, 0.0, 0.1), quat=objects[0].quat
+    )
+    np.testing.assert_allclose(objects[0].quat, [np.cos(0.7854), 0, 0, np.sin(0.7854)], atol=1e-5)
+    assert objects[1].kind == "table" and objects[1].fixed
+    with pytest.raises(ValueError, match="duplicate"):
+        scene_objects_from_list([{"name": "a"}, {"name": "a"}])
+    with pytest.raises(ValueError, match="colour"):
+        scene_objects_from_list([{"name": "a", "colour": "red"}])
+
+
+@pytest.mark.parametrize("robot", ["centauro", "g1", "panda"])
+def test_robot_yaml_mujoco_section_parses(robot: str) -> None:
+    path = REPO / "robots" / f"{robot}.yaml"
+    if not path.exists():
+        pytest.skip(f"{path} not written yet")
+    section = (yaml.safe_load(path.read_text()) or {}).get("mujoco")
+    if section is None:
+        pytest.skip(f"{path} has no mujoco: section")
+    MujocoOptions.from_dict(section)
+
+
+# --------------------------------------------------------------------------- CENTAURO
+
+
+def test_centauro_model_structure(centauro: tuple[Any, MujocoOptions]) -> None:
+    model, options = centauro
+    bodies = {model.body(i).name for i in range(model.nbody)}
+    assert {"arm1_8", "arm2_8", "ball1_tip", "contact_1", "imu_link", "pelvis"} <= bodies
+    assert model.joint(FREE_JOINT_NAME).type == mujoco.mjtJoint.mjJNT_FREE
+    assert model.nu == 39 and model.nq == 46
+    addresses = joint_address_map(model)
+    assert len(addresses) == 40 and addresses[FREE_JOINT_NAME] == (0, 0)
+    for i in range(1, 5):
+        wheel = model.joint(f"j_wheel_{i}")
+        assert not wheel.limited
+        assert model.actuator(f"j_wheel_{i}").biasprm[1] == 0  # velocity actuator
+    knee = model.actuator("knee_pitch_1")
+    np.testing.assert_allclose(knee.ctrlrange, model.joint("knee_pitch_1").range)
+    np.testing.assert_allclose(knee.gainprm[0], 3000)
+    for name in sensor_names(options):
+        assert model.sensor(name).id >= 0
+    qpos = home_state(model)
+    assert qpos[addresses["knee_pitch_1"][0]] == pytest.approx(-1.55576)
+    assert home_ctrl(model)[knee.id] == pytest.approx(-1.55576)
+
+
+@pytest.mark.slow
+def test_centauro_holds_home(centauro: tuple[Any, MujocoOptions]) -> None:
+    model, _ = centauro
+    pelvis = model.body("pelvis").id
+    heights: list[float] = []
+    tilts: list[float] = []
+
+    def probe(data: Any) -> None:
+        heights.append(float(data.xpos[pelvis][2]))
+        tilts.append(_tilt_deg(data, pelvis))
+
+    z0 = home_state(model)[2]
+    start = time.perf_counter()
+    data = _simulate(model, 10.0, probe)
+    wall = time.perf_counter() - start
+    print(f"\nCENTAURO: {10.0 / wall:.1f} sim s / wall s, pelvis z {z0:.4f} -> {heights[-1]:.4f}")
+    assert max(abs(h - z0) for h in heights) < 0.01
+    assert max(tilts) < 5.0
+    touching = _floor_contact_bodies(model, data)
+    assert touching == {f"wheel_{i}" for i in range(1, 5)}
+
+
+# --------------------------------------------------------------------------- G1
+
+
+@pytest.mark.slow
+def test_g1_stands() -> None:
+    srdf = REPO / "robots" / "g1.srdf"
+    home = _srdf_home(srdf, "home") if srdf.exists() else G1_FALLBACK_HOME
+    options = _options(G1_YAML)
+    model = build_scene(_erd("g1_description/urdf/g1_29dof_rev_1_0.urdf"), True, home, options)
+    pelvis = model.body("pelvis").id
+    lowest: list[float] = []
+    tilts: list[float] = []
+
+    def probe(data: Any) -> None:
+        lowest.append(float(data.xpos[pelvis][2]))
+        tilts.append(_tilt_deg(data, pelvis))
+
+    data = _simulate(model, 5.0, probe)
+    assert min(lowest) > 0.6
+    assert max(tilts) < 10.0
+    assert _floor_contact_bodies(model, data) == {"left_ankle_roll_link", "right_ankle_roll_link"}
+    weight = float(np.sum(model.body_mass)) * 9.81
+    feet = [data.sensor(f"{s}_ankle_roll_link_force").data[2] for s in ("left", "right")]
+    assert -sum(feet) == pytest.approx(weight, rel=0.15)  # both feet carry the robot
+
+
+# --------------------------------------------------------------------------- Panda + objects
+
+
+def _panda(objects: list[SceneObject]) -> Any:
+    path = _erd("panda_description/urdf/panda.urdf")
+    return build_scene(path, False, PANDA_HOME, _options(PANDA_YAML), objects)
+
+
+def test_panda_holds_pose() -> None:
+    model = _panda([])
+    assert FREE_JOINT_NAME not in joint_address_map(model)
+    target = home_state(model, {"panda_joint1": 0.3, "panda_joint2": -0.5, "panda_joint4": -2.0})
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    data.ctrl[:] = home_ctrl(model, target)
+    for _ in range(2000):
+        mujoco.mj_step(model, data)
+    addresses = joint_address_map(model)
+    for i in range(1, 8):
+        adr = addresses[f"panda_joint{i}"][0]
+        assert abs(data.qpos[adr] - target[adr]) < 1e-2
+
+
+def test_box_rests_on_ground_deterministically() -> None:
+    box = SceneObject(name="box", size=(0.1, 0.1, 0.1), mass=3.0, pos=(0.7, 0.3, 0.15))
+    table = scene_objects_from_list(
+        [
+            {
+                "name": "table",
+                "type": "table",
+                "size": [0.6, 0.8, 0.4],
+                "pose": [1.6, 0, 0],
+                "fixed": True,
+            }
+        ]
+    )
+    runs = []
+    for _ in range(2):
+        model = _panda([box, *table])
+        data = _simulate(model, 1.0)
+        runs.append(data.qpos.copy())
+    body = model.body("box").id
+    assert model.body_mass[body] == pytest.approx(3.0)
+    assert data.xpos[body][2] == pytest.approx(0.05, abs=2e-3)
+    assert np.linalg.norm(data.cvel[body]) < 1e-3
+    assert "box" in _floor_contact_bodies(model, data)
+    np.testing.assert_array_equal(runs[0], runs[1])

@@ -1,0 +1,108 @@
+"""RobotModel on real Pinocchio with the shipped robot files and a bare URDF/SRDF."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import ROOT, robot
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot import RobotConfig, RobotModel
+from cartesio_cli.robot.resources import resolve_uri
+
+
+def test_centauro_floating_base_and_home_posture() -> None:
+    r = robot("centauro")
+    assert (r.nq, r.nv, len(r.joint_names)) == (46, 45, 39)
+    assert r.dof_names[:6] == [f"VIRTUALJOINT_{i}" for i in range(1, 7)]
+    assert r.dof_index("reference@v2") == 2
+    # homing_nominal from the SRDF, and the wheels' contact points on z = 0.
+    srdf_knee = r.srdf.group_states["homing_nominal"]["knee_pitch_1"]  # type: ignore[union-attr]
+    assert r.q_home[r.model.joints[r.model.getJointId("knee_pitch_1")].idx_q] == srdf_knee
+    r.update(r.q_home)
+    heights = [r.frame_pose(f"contact_{i}").translation[2] for i in range(1, 5)]
+    assert min(heights) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_wheels_are_continuous_and_limits_come_from_the_urdf() -> None:
+    r = robot("centauro")
+    wheel = r.dof_index("j_wheel_1")
+    assert np.isinf(r.q_lower[wheel]) and np.isinf(r.q_upper[wheel])
+    knee = r.dof_index("knee_pitch_1")
+    joint = r.model.joints[r.model.getJointId("knee_pitch_1")]
+    assert r.q_lower[knee] == r.model.lowerPositionLimit[joint.idx_q]
+    assert r.v_max[knee] == r.model.velocityLimit[joint.idx_v]
+    assert np.all(np.isinf(r.v_max[:6]))
+
+
+def test_limit_overrides_and_excluded_joints(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    data = {
+        "urdf": "package://example-robot-data/robots/panda_description/urdf/panda.urdf",
+        "exclude_joints": ["panda_finger_joint1", "panda_finger_joint2"],
+        "position_limits": {"panda_joint1": [-1.0, 1.0]},
+        "velocity_limits": 0.5,
+    }
+    r = RobotModel(RobotConfig.from_dict(data))
+    assert r.nv == 7
+    i = r.dof_index("panda_joint1")
+    assert (r.q_lower[i], r.q_upper[i]) == (-1.0, 1.0)
+    assert np.all(r.v_max == 0.5)
+
+
+def test_relative_jacobian_matches_finite_differences() -> None:
+    r = robot("centauro")
+    rng = np.random.default_rng(0)
+    q = r.integrate(r.q_home, rng.normal(size=r.nv) * 0.3, 1.0)
+    v = rng.normal(size=r.nv)
+    distal, base = r.frame_id("arm1_8"), r.frame_id("torso_2")
+    r.update(q)
+    jac = r.jacobian(distal, base)
+    before = r.pose(distal, base)
+    h = 1e-7
+    r.update(r.integrate(q, v, h))
+    after = r.pose(distal, base)
+    twist = np.r_[
+        (after.translation - before.translation) / h,
+        before.rotation @ pin.log3(before.rotation.T @ after.rotation) / h,
+    ]
+    np.testing.assert_allclose(jac @ v, twist, atol=1e-5)
+
+
+def test_bare_urdf_and_srdf_talos() -> None:
+    base = "package://example-robot-data/robots/talos_data"
+    config = RobotConfig.from_dict(
+        {
+            "urdf": f"{base}/robots/talos_reduced.urdf",
+            "srdf": f"{base}/srdf/talos.srdf",
+            "floating_base": True,
+            "home": "half_sitting",
+        }
+    )
+    r = RobotModel(config)
+    assert r.floating_base and r.has_frame("left_sole_link")
+    assert r.q_home[r.dof_index("leg_left_4_joint") + 1] > 0.5  # knees bent (half sitting)
+
+
+def test_g1_ships_its_own_srdf_with_a_home_state() -> None:
+    r = robot("g1")
+    assert len(r.joint_names) == 29
+    r.update(r.q_home)
+    for foot in ("left_ankle_roll_link", "right_ankle_roll_link"):
+        np.testing.assert_allclose(r.frame_pose(foot).rotation, np.eye(3), atol=1e-6)
+
+
+def test_unknown_names_get_close_matches() -> None:
+    r = robot("panda")
+    with pytest.raises(CartesioError, match="did you mean 'panda_hand_tcp'"):
+        r.frame_id("panda_hand_tpc")
+    with pytest.raises(CartesioError, match="panda_joint4"):
+        r.dof_index("panda_joint44")
+
+
+def test_package_uri_resolution_errors_name_the_package() -> None:
+    assert resolve_uri("package://example-robot-data/robots/panda_description").is_dir()
+    with pytest.raises(CartesioError, match="package 'no_such_pkg' not found"):
+        resolve_uri("package://no_such_pkg/x.urdf")
+    with pytest.raises(CartesioError, match="file not found"):
+        RobotConfig.from_dict({"urdf": str(ROOT / "missing.urdf")})
