@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -161,6 +161,26 @@ def _summary(session: Session, stats: RunStats, duration: float, rate: float) ->
         console.print("[green]solver: every tick solved[/]")
 
 
+def _simulation_summary(session: Session) -> None:
+    """How closely the simulated robot follows the IK (Cartesian tasks on world frames)."""
+    sim: Any = session.backend
+    table = Table(title="simulation: measured link vs IK reference")
+    table.add_column("task")
+    table.add_column("position error", justify="right")
+    for task in session.controller.tasks.values():
+        if isinstance(task, CartesianTask) and task.base_link == "world" and min(task.rows) < 3:
+            try:
+                measured = sim.body_pose(task.distal_link)
+            except KeyError:
+                continue
+            error = np.linalg.norm(measured.translation - task.reference.translation)
+            table.add_row(task.label, f"{error * 1e3:.1f} mm")
+    base = sim.base_pose().translation if session.robot.floating_base else None
+    console.print(table)
+    if base is not None:
+        console.print(f"base at x {base[0]:+.3f} y {base[1]:+.3f} z {base[2]:.3f} m")
+
+
 def _violations(count: int) -> str:
     return "[green]0 violations[/]" if count == 0 else f"[red]{count} violations[/]"
 
@@ -174,6 +194,18 @@ def run(
     feedback: Annotated[
         bool, typer.Option("--feedback", help="Feed the measured state back (closed loop).")
     ] = False,
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Pace the loop to wall-clock time.")
+    ] = False,
+    viewer: Annotated[
+        bool, typer.Option("--viewer", help="Open MuJoCo's viewer (needs a display).")
+    ] = False,
+    video: Annotated[
+        Path | None, typer.Option("--video", help="Write an MP4 of the simulation (MuJoCo).")
+    ] = None,
+    snapshot: Annotated[
+        Path | None, typer.Option("--snapshot", help="Save a PNG of the final state (MuJoCo).")
+    ] = None,
     robot: RobotOpt = None,
     urdf: UrdfOpt = None,
     srdf: SrdfOpt = None,
@@ -188,9 +220,22 @@ def run(
     )
     _print_warnings(session.problem)
     console.print(_hierarchy(session.problem, session.robot, session.controller))
+    if realtime:
+        session.pace_to_wall_clock()
+    if viewer:
+        session.open_viewer()
+    if video is not None:
+        session.record_video(video)
     with console.status(f"running {duration:g} s on the {backend} backend..."):
-        stats = session.loop.run(duration)
+        stats = session.run(duration)
     _summary(session, stats, duration, rate)
+    if session.backend.name == "mujoco":
+        _simulation_summary(session)
+    if snapshot is not None:
+        session.snapshot(snapshot)
+        console.print(f"snapshot: {snapshot}")
+    if video is not None:
+        console.print(f"video: {video}")
 
 
 def main() -> None:

@@ -5,8 +5,10 @@ Every face (CLI, tests, later the REPL and ROS server) builds its objects throug
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from cartesio_cli.backends.base import Backend
 from cartesio_cli.backends.kinematic import KinematicBackend
@@ -15,7 +17,8 @@ from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.targets import TargetSchedule
 from cartesio_cli.robot.config import RobotConfig
 from cartesio_cli.robot.model import RobotModel
-from cartesio_cli.runtime.loop import ControlLoop
+from cartesio_cli.runtime.loop import ControlLoop, RunStats
+from cartesio_cli.runtime.pacing import WallClockPacer
 from cartesio_cli.stack.loader import load_problem
 from cartesio_cli.stack.problem import Problem
 
@@ -59,6 +62,8 @@ class Session:
     controller: IkController
     backend: Backend
     loop: ControlLoop
+    observers: list[Callable[[ControlLoop], None]] = field(default_factory=list)
+    _closers: list[Callable[[], Any]] = field(default_factory=list)
 
     @classmethod
     def build(
@@ -77,12 +82,84 @@ class Session:
         dt = 1.0 / rate
         controller = IkController(model, problem, dt)
         schedule = TargetSchedule(controller.tasks, problem.targets) if problem.targets else None
-        robot_backend = make_backend(backend, model)
+        robot_backend = make_backend(backend, model, feedback)
         loop = ControlLoop(model, controller, robot_backend, dt, schedule, feedback=feedback)
         return cls(problem, model, controller, robot_backend, loop)
 
+    # ------------------------------------------------------------------ running
+    def run(self, duration: float) -> RunStats:
+        """Run the loop for ``duration`` seconds, calling the observers after every tick."""
 
-def make_backend(name: str, robot: RobotModel) -> Backend:
+        def observe(loop: ControlLoop) -> None:
+            for observer in self.observers:
+                observer(loop)
+
+        try:
+            return self.loop.run(duration, observe if self.observers else None)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Finish videos and close viewers (safe to call twice)."""
+        while self._closers:
+            self._closers.pop()()
+
+    def pace_to_wall_clock(self) -> WallClockPacer:
+        """Run no faster than real time."""
+        pacer = WallClockPacer(self.loop.dt)
+        self.observers.append(lambda _loop: pacer.wait())
+        return pacer
+
+    def _simulation(self) -> Any:
+        if self.backend.name != "mujoco":
+            raise CartesioError("rendering and the viewer need --backend mujoco")
+        return self.backend
+
+    def record_video(self, path: Path, width: int = 640, height: int = 480, fps: int = 30) -> None:
+        """Write an MP4 of the simulation (offscreen rendering, headless with OSMesa/EGL)."""
+        from cartesio_cli.backends.render import Renderer, RenderUnavailableError, VideoWriter
+
+        sim = self._simulation()
+        try:
+            renderer = Renderer(sim.model, width, height)
+        except RenderUnavailableError as exc:
+            raise CartesioError(f"cannot render offscreen: {exc}") from None
+        writer = VideoWriter(path, fps=fps)
+        def record(_loop: ControlLoop) -> None:
+            writer.record(renderer, sim.data)
+
+        self.observers.append(record)
+        self._closers += [renderer.close, writer.close]
+
+    def snapshot(self, path: Path, width: int = 640, height: int = 480) -> None:
+        """Save a PNG of the simulation's current state."""
+        from cartesio_cli.backends.render import Renderer, RenderUnavailableError
+
+        sim = self._simulation()
+        try:
+            renderer = Renderer(sim.model, width, height)
+        except RenderUnavailableError as exc:
+            raise CartesioError(f"cannot render offscreen: {exc}") from None
+        try:
+            renderer.snapshot(sim.data, path)
+        finally:
+            renderer.close()
+
+    def open_viewer(self) -> None:
+        """MuJoCo's passive viewer, synced every tick (needs a display)."""
+        import os
+
+        from cartesio_cli.backends.render import open_viewer
+
+        sim = self._simulation()
+        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+            raise CartesioError("--viewer needs a display (DISPLAY is not set); try --video")
+        viewer = open_viewer(sim.model, sim.data)
+        self.observers.append(lambda _loop: viewer.sync())
+        self._closers.append(viewer.close)
+
+
+def make_backend(name: str, robot: RobotModel, feedback: bool = False) -> Backend:
     """A backend by name: ``kinematic`` or ``mujoco``."""
     if name == "kinematic":
         return KinematicBackend(robot.q_home, robot.nv)
@@ -91,5 +168,5 @@ def make_backend(name: str, robot: RobotModel) -> Backend:
             from cartesio_cli.backends.mujoco import MujocoBackend
         except ImportError as exc:
             raise CartesioError(f"the MuJoCo backend is not available: {exc}") from None
-        return MujocoBackend(robot)
+        return MujocoBackend(robot, feedback=feedback)
     raise CartesioError(f"unknown backend '{name}' (available: kinematic, mujoco)")

@@ -27,3 +27,4 @@ mujoco:
     links: [{links: ["wheel_[1-4]", "ball[12]"], mode: mesh}]
   wrist_sensors: [ball1, ball2]
   imu_link: imu_link
+  gravity_feedforward: ["j_arm.*", "torso_yaw"]

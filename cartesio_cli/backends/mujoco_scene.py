@@ -325,6 +325,8 @@ class MujocoOptions:
         visual_meshes: false       # load URDF <visual> meshes (unsupported formats dropped)
         gravity_compensation: false  # ideal gravity compensation routed through the actuators
                                      # (like a Franka arm's firmware; fixed-base robots only)
+        gravity_feedforward: ["j_arm.*"]  # joints whose servos add the model's gravity torque
+                                          # (read by the MuJoCo backend; floating base too)
     """
 
     timestep: float = 0.001
@@ -344,6 +346,7 @@ class MujocoOptions:
     imu_link: str | None = None
     visual_meshes: bool = False
     gravity_compensation: bool = False
+    gravity_feedforward: tuple[str, ...] = ()
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None) -> MujocoOptions:
@@ -391,6 +394,7 @@ def _option_parsers() -> dict[str, Any]:
         "imu_link": lambda v: _as_str("imu_link", v),
         "visual_meshes": lambda v: _as_bool("visual_meshes", v),
         "gravity_compensation": lambda v: _as_bool("gravity_compensation", v),
+        "gravity_feedforward": lambda v: _as_str_list("gravity_feedforward", v),
     }
 
 
