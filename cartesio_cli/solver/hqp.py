@@ -178,6 +178,10 @@ class HierarchicalQp:
             rows = np.vstack([null, G @ null]) if G.shape[0] else null
             lower = np.concatenate([x_l - x, h_l - G @ x])
             upper = np.concatenate([x_u - x, h_u - G @ x])
+            # Unbounded directions (the floating base) constrain nothing: leave them out.
+            bounded = np.isfinite(lower) | np.isfinite(upper)
+            if not bounded.all():
+                rows, lower, upper = rows[bounded], lower[bounded], upper[bounded]
             free = np.full(H.shape[0], np.inf)
             args = (H, g, none, self._empty, rows, lower, upper, -free, free)
         result = self.backend.solve(slot, *args)
