@@ -59,7 +59,6 @@ class Session:
 
     problem: Problem
     robot: RobotModel
-    controller: IkController
     backend: Backend
     loop: ControlLoop
     observers: list[Callable[[ControlLoop], None]] = field(default_factory=list)
@@ -81,10 +80,16 @@ class Session:
         model = RobotModel((robot or RobotSource()).config(problem))
         dt = 1.0 / rate
         controller = IkController(model, problem, dt)
-        schedule = TargetSchedule(controller.tasks, problem.targets) if problem.targets else None
+        schedule = TargetSchedule(controller, problem.targets) if problem.targets else None
         robot_backend = make_backend(backend, model, feedback)
         loop = ControlLoop(model, controller, robot_backend, dt, schedule, feedback=feedback)
-        return cls(problem, model, controller, robot_backend, loop)
+        controller.driver = loop.tick  # offline: waiting advances control time
+        return cls(problem, model, robot_backend, loop)
+
+    @property
+    def controller(self) -> IkController:
+        """The running controller (it changes on :meth:`ControlLoop.load_controller`)."""
+        return self.loop.controller  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ running
     def run(self, duration: float) -> RunStats:
@@ -125,6 +130,7 @@ class Session:
         except RenderUnavailableError as exc:
             raise CartesioError(f"cannot render offscreen: {exc}") from None
         writer = VideoWriter(path, fps=fps)
+
         def record(_loop: ControlLoop) -> None:
             writer.record(renderer, sim.data)
 

@@ -51,7 +51,6 @@ ComXY:
 Postural:
   type: Postural
   lambda: 0.01
-  weight: {j_wheel_1: 0.0, j_wheel_2: 0.0, j_wheel_3: 0.0, j_wheel_4: 0.0}
 
 JointLimits:
   type: JointLimits

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cartesio_cli.interface.base import CartesianInterface
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.solver.hqp import HierarchicalQp, HqpResult, LevelProblem
 from cartesio_cli.stack.problem import Problem, TaskSpec
@@ -13,7 +14,10 @@ from cartesio_cli.tasks.limits import BoundConstraint
 
 
 class _LevelBuffer:
-    """Preallocated rows of one level; an inactive task keeps its rows with zero weight."""
+    """Preallocated rows of one level; tasks assemble straight into their slice of it.
+
+    An inactive task keeps its rows with zero weight, so the level's size never changes.
+    """
 
     def __init__(self, tasks: list[Task], nv: int) -> None:
         self.tasks = tasks
@@ -21,33 +25,32 @@ class _LevelBuffer:
         self.problem = LevelProblem(np.zeros((m, nv)), np.zeros(m), np.zeros(m))
         starts = np.cumsum([0] + [len(t.rows) for t in tasks])
         self.slices = [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)]
+        for task, rows in zip(tasks, self.slices, strict=True):
+            task.bind(self.problem.A[rows], self.problem.b[rows])
 
     def fill(self, dt: float, tick: int) -> None:
-        p = self.problem
+        w = self.problem.w
         for task, rows in zip(self.tasks, self.slices, strict=True):
             if task.active:
                 task.update(dt, tick)
-                p.A[rows] = task.A
-                p.b[rows] = task.b
-                p.w[rows] = task.weights
+                w[rows] = task.weights
             else:
-                p.w[rows] = 0.0
+                w[rows] = 0.0
 
 
-class IkController:
+class IkController(CartesianInterface):
     """Velocity-level hierarchical IK for a :class:`Problem` on a :class:`RobotModel`.
 
-    Call :meth:`solve` after ``robot.update(q)``; it returns joint velocities (size nv) that
-    respect every bound, priority by priority. The controller never returns NaN: a failed
-    solve gives zero velocity (or, if only a lower level failed, the higher levels' solution).
+    Each tick, after ``robot.update(q)``, :meth:`update` advances the references and
+    :meth:`solve` returns joint velocities (size nv) that respect every bound, priority by
+    priority. It never returns NaN: a failed solve gives zero velocity (or, if only a lower
+    level failed, the higher levels' solution).
     """
 
     name = "ik"
 
     def __init__(self, robot: RobotModel, problem: Problem, dt: float = 0.001) -> None:
-        self.robot = robot
-        self.problem = problem
-        self.dt = dt
+        super().__init__(robot, problem, dt)
         specs: dict[str, TaskSpec] = {t.label: t for t in problem.all_tasks()}
         factory = TaskFactory(robot, specs)
         self.levels: list[list[Task]] = [
@@ -75,7 +78,7 @@ class IkController:
         self.lb = np.empty(robot.nv)
         self.ub = np.empty(robot.nv)
         self.tick = 0
-        self.last_result = HqpResult(np.zeros(robot.nv))
+        self._register_tasks(self.tasks)
 
     def task(self, label: str) -> Task:
         """The task with this label (or name)."""
@@ -123,8 +126,3 @@ class IkController:
         )
         self.last_result = result
         return result
-
-    def reset(self) -> None:
-        """Make the robot's current state every task's reference."""
-        for task in self.tasks.values():
-            task.reset_reference()

@@ -8,12 +8,13 @@ Conventions shared by everything in this module:
   ``LOCAL_WORLD_ALIGNED`` convention); accelerations are the time derivatives of that twist.
 
 Orientation is never interpolated with Euler angles.  Rotations are parameterised by a
-rotation vector relative to an anchor rotation ``R0`` (``R = exp3(r) R0`` in the filter,
+rotation vector relative to an anchor rotation (``R = exp3(r) R0`` in the filter,
 ``R = R_i exp3(phi)`` on the waypoint segment that starts at waypoint ``i``).  The anchor is
-the current orientation when the motion is planned, so the goal's rotation vector is a ``log3``
-and has norm <= pi: every rotation takes the short way and stays far from the singularity of
-the parameterisation (``|r| = 2 pi``).  The SO(3) Jacobians map the rotation-vector rates to
-angular velocity and back, so velocity and acceleration stay continuous when re-anchoring.
+the orientation the motion starts from, so the goal's rotation vector is a ``log3``, of norm
+<= pi: every rotation takes the short way, far from the singularity of the parameterisation
+(``|r| = 2 pi``), and there is no gimbal lock.  The SO(3) Jacobians convert between
+rotation-vector rates and angular velocity/acceleration, which keeps both continuous when the
+filter re-anchors and at the waypoints.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import math
 from bisect import bisect_right
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
+from numbers import Real
 
 import numpy as np
 import numpy.typing as npt
@@ -35,6 +37,7 @@ Vector = npt.NDArray[np.float64]
 _DOFS = 6
 _ZERO6 = [0.0] * _DOFS
 _MAX_ANGULAR_DRIFT = 0.002  # re-anchor when rotation-vector and angular rates differ this much
+_SETTLED_DRIFT = 1e-9  # the same once the goal is reached
 _RATE_STEP = 1e-5  # rotation-vector step [rad] of the Jacobian-rate central difference
 _LIMIT_TOLERANCE = 1e-9  # relative slack of check_limits (rounding, not a margin)
 
@@ -45,10 +48,14 @@ class MotionLimits:
 
     Every value bounds each world-frame component (not the Euclidean norm) of the reference,
     so a diagonal motion may reach ``sqrt(3)`` times the limit in norm.  Linear values are in
-    m/s, m/s^2 and m/s^3.  Angular values (rad/s, rad/s^2, rad/s^3) bound the derivatives of
-    the rotation vector moved by the planner: they equal the angular velocity, acceleration and
-    jerk exactly for rotations about a fixed axis (e.g. any move started at rest) and bound
-    them approximately otherwise (the angular speed never exceeds the rotation-vector speed).
+    m/s, m/s^2 and m/s^3 and are exact.  Angular values (rad/s, rad/s^2, rad/s^3) bound the
+    rates of the rotation vector that :class:`OnlinePoseFilter` moves; these equal the world
+    angular velocity, acceleration and jerk for rotations about a fixed axis (a move from rest
+    that Ruckig phase-synchronises, which it always can when the linear limits are
+    proportional to the angular ones, as the defaults are).  On curved rotations (a new
+    target while rotating) the filter keeps them close, and the angular velocity and
+    acceleration components stay within about 2 % of the limits, the angular jerk within
+    about 10 % (the curvature term ``w x dw/dt`` is not a rotation-vector rate).
     """
 
     max_linear_velocity: float = 1.0
@@ -62,7 +69,7 @@ class MotionLimits:
         """Raise ``ValueError`` naming the first field that is not a finite positive number."""
         for field in fields(self):
             value = getattr(self, field.name)
-            number = value if isinstance(value, int | float) and not isinstance(value, bool) else 0
+            number = float(value) if isinstance(value, Real) and not isinstance(value, bool) else 0
             if not (math.isfinite(number) and number > 0):
                 raise ValueError(
                     f"MotionLimits.{field.name} must be a finite positive number, got {value!r}"
@@ -110,6 +117,11 @@ def _jacobian_rate(jacobian: Callable[[Vector], Vector], phi: Vector, phi_dot: V
     )
 
 
+def _per_dof(linear: float, angular: float) -> list[float]:
+    """A Ruckig limit vector: ``linear`` for the 3 position DoFs, ``angular`` for the others."""
+    return [float(linear)] * 3 + [float(angular)] * 3
+
+
 def _orthonormalized(rotation: Vector) -> Vector:
     """The rotation matrix nearest ``rotation`` (removes accumulated rounding)."""
     return np.asarray(pin.Quaternion(rotation).normalized().matrix())
@@ -125,11 +137,13 @@ class OnlinePoseFilter:
     rates (exact at ``r = 0``) and the target becomes ``log3(R_target R0^T)``, whose norm is
     <= pi: the short way.  Retargeting while moving keeps velocity and acceleration continuous.
 
-    For a rotation about a fixed axis (any move from rest when Ruckig can phase-synchronise
-    it, e.g. with the default limits) ``r`` stays on that axis and its rates *are* the angular
+    For a rotation about a fixed axis (a move from rest that Ruckig phase-synchronises, see
+    :class:`MotionLimits`) ``r`` stays on that axis and its rates *are* the angular
     velocity and acceleration.  On curved rotations they drift apart as ``|r|`` grows, so the
     filter re-anchors (and Ruckig replans from the same state) whenever they differ by more
-    than 0.2 % of the limits.  See :class:`MotionLimits` for what the limits bound.
+    than 0.2 % of the limits.  See :class:`MotionLimits` for what the limits bound.  Should
+    Ruckig's synchronisation fail numerically (rare, on some states reached while moving), the
+    move continues with each DoF planned on its own.
 
     Typical use, once per control period::
 
@@ -170,50 +184,63 @@ class OnlinePoseFilter:
         """Use new limits from the next :meth:`step` on (the current motion is replanned)."""
         limits.validate()
         self._limits = replace(limits)
-        self._input.max_velocity = [limits.max_linear_velocity] * 3 + [
-            limits.max_angular_velocity
-        ] * 3
-        self._input.max_acceleration = [limits.max_linear_acceleration] * 3 + [
-            limits.max_angular_acceleration
-        ] * 3
-        self._input.max_jerk = [limits.max_linear_jerk] * 3 + [limits.max_angular_jerk] * 3
+        self._input.max_velocity = _per_dof(limits.max_linear_velocity, limits.max_angular_velocity)
+        self._input.max_acceleration = _per_dof(
+            limits.max_linear_acceleration, limits.max_angular_acceleration
+        )
+        self._input.max_jerk = _per_dof(limits.max_linear_jerk, limits.max_angular_jerk)
 
-    def reset(self, pose: pin.SE3) -> None:
-        """Jump to ``pose`` and hold it at rest (zero velocity and acceleration)."""
+    def reset(self, pose: pin.SE3, twist: Vector | None = None) -> None:
+        """Jump to ``pose`` and hold it: at rest, or moving with ``twist`` and zero acceleration.
+
+        A non-zero ``twist`` (world frame) lets a caller hand a moving reference over, e.g.
+        before :meth:`brake`; unless told otherwise the filter then returns to ``pose``.
+        """
         self._anchor = _orthonormalized(pose.rotation)
         self._reference = pin.SE3(self._anchor, np.array(pose.translation, dtype=float))
-        self._twist = np.zeros(_DOFS)
+        self._twist = np.zeros(_DOFS) if twist is None else np.array(twist, float).reshape(_DOFS)
         self._acceleration = np.zeros(_DOFS)
         self._target = pin.SE3(self._reference)
-        state = [*self._reference.translation, 0.0, 0.0, 0.0]
-        self._input.current_position = state
-        self._input.current_velocity = _ZERO6
-        self._input.current_acceleration = _ZERO6
-        self._input.target_position = state
-        self._start_move(ruckig.ControlInterface.Position)
+        self._input.current_position = [*self._reference.translation, 0.0, 0.0, 0.0]
+        self._start_move(ruckig.ControlInterface.Position, _ZERO6)
         self._otg.reset()
-        self._settled = True
+        self._settled = not self._twist.any()
 
     def set_target(self, pose: pin.SE3) -> None:
         """Move to ``pose`` (reached at rest), continuing smoothly from the current motion."""
         self._target = pin.SE3(pose)
-        self._start_move(ruckig.ControlInterface.Position)
+        self._start_move(ruckig.ControlInterface.Position, _ZERO6)
+
+    def set_target_velocity(self, twist: Vector) -> None:
+        """Reach the world-frame twist ``[v, w]`` within the acceleration and jerk limits.
+
+        Uses Ruckig's velocity interface; each component is clipped to its velocity limit.
+        The reference then keeps that twist until the next target; calling this again with
+        the same twist (e.g. every period) does not replan.
+        """
+        limits = np.array(self._input.max_velocity)
+        target = np.clip(np.asarray(twist, dtype=float).reshape(_DOFS), -limits, limits)
+        velocity_control = self._input.control_interface == ruckig.ControlInterface.Velocity
+        if velocity_control and np.array_equal(target, self._input.target_velocity):
+            return
+        self._target = None
+        self._start_move(ruckig.ControlInterface.Velocity, target.tolist())
 
     def brake(self) -> None:
         """Decelerate to rest as fast as the acceleration and jerk limits allow, then hold.
 
-        Uses Ruckig's velocity interface with a zero target velocity; :meth:`set_target`
-        starts moving again.
+        Same as ``set_target_velocity(zeros)``; :meth:`set_target` starts moving again.
         """
-        self._target = None
-        self._start_move(ruckig.ControlInterface.Velocity)
+        self.set_target_velocity(np.zeros(_DOFS))
 
     def step(self) -> pin.SE3:
         """Advance one control period and return the new reference pose."""
         self._settled = self._update() == ruckig.Result.Finished
         self._output.pass_to_input(self._input)
         self._read_state()
-        if not self._settled and self._angular_drift() > _MAX_ANGULAR_DRIFT:
+        # Once a goal is reached, re-anchor for any drift: a constant commanded twist is then
+        # tracked exactly (the rotation vector grows along a fixed axis).
+        if self._angular_drift() > (_SETTLED_DRIFT if self._settled else _MAX_ANGULAR_DRIFT):
             self._reanchor()
         return self.pose()
 
@@ -230,17 +257,18 @@ class OnlinePoseFilter:
         return self._acceleration.copy()
 
     def is_settled(self) -> bool:
-        """True once the reference is at rest at its target (or stopped after :meth:`brake`).
+        """True once the reference has reached its goal.
 
-        Updated by :meth:`step`; false right after :meth:`set_target` or :meth:`brake`.
+        That is: at rest at the target pose, at the twist of :meth:`set_target_velocity`, or
+        at rest after :meth:`brake`.  Updated by :meth:`step`, false right after a new goal.
         """
         return self._settled
 
-    def _start_move(self, interface: ruckig.ControlInterface) -> None:
-        """Plan a new move to rest (at the target for the position interface) from now."""
+    def _start_move(self, interface: ruckig.ControlInterface, velocity: list[float]) -> None:
+        """Plan a new move from now: to the target pose or (velocity interface) ``velocity``."""
         self._input.control_interface = interface
         self._input.synchronization = ruckig.Synchronization.Phase
-        self._input.target_velocity = _ZERO6
+        self._input.target_velocity = velocity
         self._input.target_acceleration = _ZERO6
         self._reanchor()
         self._settled = False
@@ -276,7 +304,12 @@ class OnlinePoseFilter:
         self._twist, self._acceleration = velocity, acceleration
 
     def _angular_drift(self) -> float:
-        """Largest gap between angular and rotation-vector rates, relative to the limits."""
+        """Largest gap between angular and rotation-vector rates, relative to the limits.
+
+        Infinite once ``|r| > pi``, so that long rotations under velocity control re-anchor too.
+        """
+        if np.linalg.norm(self._input.current_position[3:]) > math.pi:
+            return math.inf
         velocity_gap = np.abs(self._twist[3:] - self._input.current_velocity[3:]).max()
         acceleration_gap = np.abs(
             self._acceleration[3:] - self._input.current_acceleration[3:]
@@ -341,10 +374,10 @@ def _relative_times(waypoints: Sequence[tuple[float, pin.SE3]]) -> Vector:
         if not isinstance(pose, pin.SE3):
             raise TypeError(f"waypoint {index}: pose must be a pinocchio.SE3, got {pose!r}")
         if not (math.isfinite(time) and time > previous):
-            after = "0" if index == 0 else f"the time of waypoint {index - 1} ({previous})"
+            previous_one = f" (waypoint {index - 1} is at {previous!r})" if index else ""
             raise ValueError(
-                f"waypoint {index}: time {time!r} (relative to start_time) must be "
-                f"finite and greater than {after}"
+                f"waypoint {index}: time {time!r} is invalid: waypoint times, relative to "
+                f"start_time, must be finite, > 0 and strictly increasing{previous_one}"
             )
         previous = time
     return np.array([time for time, _ in waypoints], dtype=float)
@@ -466,8 +499,11 @@ class WaypointTrajectory:
         return list(self._knot_times[1:])
 
     def segment_index(self, t: float) -> int:
-        """Index of the segment active at absolute time ``t`` (segment ``i`` ends at waypoint
-        ``i``), clamped to the first/last segment before the start/after the end."""
+        """Index of the segment active at absolute time ``t``.
+
+        Segment ``i`` ends at waypoint ``i``; the index is clamped to the first (last) segment
+        before the start (after the end).
+        """
         index = bisect_right(self._knot_times, t) - 1
         return min(max(index, 0), len(self._segments) - 1)
 

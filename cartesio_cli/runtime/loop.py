@@ -9,10 +9,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cartesio_cli.backends.base import Backend
-from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.controllers.registry import controller_class
+from cartesio_cli.interface.base import CartesianInterface
 from cartesio_cli.interface.targets import TargetSchedule
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.solver.hqp import HqpResult
+from cartesio_cli.stack.problem import Problem
 
 
 @dataclass
@@ -54,7 +56,7 @@ class ControlLoop:
     def __init__(
         self,
         robot: RobotModel,
-        controller: IkController,
+        controller: CartesianInterface,
         backend: Backend,
         dt: float,
         schedule: TargetSchedule | None = None,
@@ -80,7 +82,7 @@ class ControlLoop:
         self.robot.update(self.q)
         if self.schedule is not None:
             self.schedule.update(self.time)
-        result = self.controller.solve()
+        result = self.controller.update(self.time, self.dt)
         self.v = result.x
         self.q = self.robot.integrate(self.q, self.v, self.dt)
         self.backend.write(self.q, self.v)
@@ -92,6 +94,21 @@ class ControlLoop:
         self.stats.velocity_violations += vel
         self.stats.record(result, elapsed)
         return result
+
+    def load_controller(self, name: str, problem: Problem | None = None) -> CartesianInterface:
+        """Replace the running controller by the implementation registered as ``name``.
+
+        The new controller starts from the robot's current state (every reference is the
+        current pose), so the joint positions are continuous across the swap.
+        """
+        cls = controller_class(name)
+        self.robot.update(self.q)
+        controller = cls(self.robot, problem or self.controller.problem, self.dt)
+        controller.time = self.time
+        controller.driver = self.controller.driver
+        self.controller = controller
+        self.schedule = None  # the targets belonged to the previous controller's tasks
+        return controller
 
     def run(
         self, duration: float, on_tick: Callable[[ControlLoop], None] | None = None

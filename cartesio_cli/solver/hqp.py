@@ -201,11 +201,11 @@ class HierarchicalQp:
         h_u: np.ndarray,
     ) -> bool:
         tol = self.bound_tolerance
-        if np.any(x < x_l - tol) or np.any(x > x_u + tol):
+        if (x < x_l - tol).any() or (x > x_u + tol).any():
             return False
         if G.shape[0]:
             gx = G @ x
-            return not (np.any(gx < h_l - tol) or np.any(gx > h_u + tol))
+            return not ((gx < h_l - tol).any() or (gx > h_u + tol).any())
         return True
 
     def _regularization_terms(

@@ -40,6 +40,10 @@ class Task(ABC):
         self.column_mask = self._select_columns()
         self.weights = self._weights()
         m = len(self.rows)
+        self._all_rows = m == self.full_size and bool(np.all(self.rows == np.arange(m)))
+        self._masked_columns = (
+            None if self.column_mask is None else np.flatnonzero(~self.column_mask)
+        )
         self.A = np.zeros((m, robot.nv))
         self.b = np.zeros(m)
         self._tick = -1
@@ -115,14 +119,26 @@ class Task(ABC):
             self.compute()
 
     def update(self, dt: float, tick: int) -> None:
-        """Compute the task for this tick and assemble ``A`` and ``b``."""
+        """Compute the task for this tick and assemble ``A`` and ``b`` (in place)."""
         self.refresh(tick)
-        rows = self.rows
-        np.take(self.J, rows, axis=0, out=self.A)
-        if self.column_mask is not None:
-            self.A[:, ~self.column_mask] = 0.0
         gain = self.lambda_ / dt
-        self.b[:] = self.v_ff[rows] + gain * self.gains[rows] * self.e[rows]
+        if self._all_rows:
+            self.A[:] = self.J
+            np.multiply(self.e, self.gains, out=self.b)
+            self.b *= gain
+            self.b += self.v_ff
+        else:
+            rows = self.rows
+            np.take(self.J, rows, axis=0, out=self.A)
+            self.b[:] = self.v_ff[rows] + gain * self.gains[rows] * self.e[rows]
+        if self._masked_columns is not None:
+            self.A[:, self._masked_columns] = 0.0
+
+    def bind(self, A: np.ndarray, b: np.ndarray) -> None:
+        """Assemble into these arrays from now on (views into a level's matrices)."""
+        A[:] = self.A
+        b[:] = self.b
+        self.A, self.b = A, b
 
     def error_norm(self) -> float:
         """Norm of the selected rows of the task error."""

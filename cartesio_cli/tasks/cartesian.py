@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pinocchio as pin
 
 from cartesio_cli.robot.model import RobotModel
@@ -31,7 +30,7 @@ class CartesianTask(Task):
         self.base_link = spec.base_link
         self.gains[3:] = spec.orientation_gain
         self.reference = self.current_pose()
-        self.velocity_reference = np.zeros(6)
+        self.velocity_reference = self.v_ff  # the feed-forward twist, written by the interface
 
     def current_pose(self) -> pin.SE3:
         """Pose of the distal link in the base frame for the robot's current state."""
@@ -54,6 +53,6 @@ class CartesianTask(Task):
         self.J[:] = robot.jacobian(self.distal_id, self.base_id)
         pose = robot.pose(self.distal_id, self.base_id)
         ref = self.reference
-        self.e[:3] = ref.translation - pose.translation
-        self.e[3:] = pin.log3(ref.rotation @ pose.rotation.T)
-        self.v_ff[:] = self.velocity_reference
+        e = self.e
+        e[:3] = ref.translation - pose.translation
+        e[3:] = pin.log3(ref.rotation @ pose.rotation.T)

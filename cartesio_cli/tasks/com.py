@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.tasks.base import Task
@@ -18,7 +16,7 @@ class ComTask(Task):
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
         self.reference = robot.com()
-        self.velocity_reference = np.zeros(3)
+        self.velocity_reference = self.v_ff  # the feed-forward, written by the interface
 
     def reset_reference(self) -> None:
         self.reference = self.robot.com()
@@ -27,4 +25,3 @@ class ComTask(Task):
     def compute(self) -> None:
         self.J[:] = self.robot.com_jacobian()
         self.e[:] = self.reference - self.robot.com()
-        self.v_ff[:] = self.velocity_reference

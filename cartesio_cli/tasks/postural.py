@@ -23,7 +23,7 @@ class PosturalTask(Task):
         super().__init__(spec, robot)
         self.J[:] = np.eye(robot.nv)
         self.reference = robot.q.copy()
-        self.velocity_reference = np.zeros(robot.nv)
+        self.velocity_reference = self.v_ff  # the feed-forward, written by the interface
 
     def _select_rows(self) -> np.ndarray:
         mask = self._select_columns()
@@ -48,4 +48,3 @@ class PosturalTask(Task):
 
     def compute(self) -> None:
         self.e[:] = self.robot.difference(self.robot.q, self.reference)
-        self.v_ff[:] = self.velocity_reference

@@ -1,0 +1,113 @@
+"""``CartesianInterface``: the uniform API every controller implementation offers.
+
+Per task (through handles from :meth:`CartesianInterface.get_task`): pose, velocity and
+waypoint references, abort, task state, base link, control mode, activation, lambda,
+weight and reference limits. Globally: :meth:`update` (references then solve, once per
+control period), :meth:`reset`, :meth:`get_task_list`, :meth:`get_solution`.
+
+In-process calls take effect at the next :meth:`update`; a runtime that drives the loop in
+another thread queues them (the API is not thread-safe on its own).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import ClassVar
+
+import numpy as np
+
+from cartesio_cli.errors import unknown_name_error
+from cartesio_cli.interface.handles import TaskHandle, make_handle
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.solver.hqp import HqpResult
+from cartesio_cli.stack.problem import Problem
+from cartesio_cli.tasks.base import Task
+
+
+class CartesianInterface(ABC):
+    """Base class of controller implementations (see :mod:`cartesio_cli.controllers`).
+
+    Subclasses build their tasks, call :meth:`_register_tasks`, and implement :meth:`solve`.
+    """
+
+    name: ClassVar[str] = "base"
+
+    def __init__(self, robot: RobotModel, problem: Problem, dt: float) -> None:
+        self.robot = robot
+        self.problem = problem
+        self.dt = dt
+        self.time = 0.0
+        self._handles: dict[str, TaskHandle] = {}
+        self.last_result = HqpResult(np.zeros(robot.nv))
+        # Advances the control loop by one tick when nothing else drives it (offline runs):
+        # then wait_reach() waits in control time instead of wall-clock time.
+        self.driver: Callable[[], object] | None = None
+
+    def _register_tasks(self, tasks: dict[str, Task]) -> None:
+        for label, task in tasks.items():
+            handle = make_handle(self, task)
+            self._handles[label] = handle
+            if task.name != label:
+                self._handles.setdefault(task.name, handle)
+
+    # ------------------------------------------------------------------ tasks
+    def get_task(self, name: str) -> TaskHandle:
+        """The handle of a task by label or name (typed by kind: Cartesian, Com, ...)."""
+        try:
+            return self._handles[name]
+        except KeyError:
+            raise unknown_name_error("task", name, self.get_task_list()) from None
+
+    def get_task_list(self) -> list[str]:
+        """Every task's name, in stack order."""
+        seen: dict[str, None] = {}
+        for handle in self._handles.values():
+            seen.setdefault(handle.name, None)
+        return list(seen)
+
+    def get_task_types(self) -> dict[str, str]:
+        """Task name -> kind (Cartesian, Com, Postural, Gaze, Subtask)."""
+        return {name: self._handles[name].kind for name in self.get_task_list()}
+
+    # ------------------------------------------------------------------ loop
+    def update(self, time: float, period: float) -> HqpResult:
+        """Advance every task's reference to ``time`` and solve (the model must be updated)."""
+        self.time = time
+        for handle in self._unique_handles():
+            handle.update(time, period)
+        self.last_result = self.solve()
+        return self.last_result
+
+    @abstractmethod
+    def solve(self) -> HqpResult:
+        """Joint velocities for the current references and robot state."""
+
+    def get_solution(self) -> np.ndarray:
+        """The joint velocities of the last :meth:`update`."""
+        return self.last_result.x.copy()
+
+    def reset(self) -> None:
+        """Every task holds the robot's current state (references = current poses)."""
+        for handle in self._unique_handles():
+            handle.reset()
+
+    def wait_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Wait until ``condition()`` holds, at most ``timeout`` seconds; True if it did."""
+        if self.driver is not None:
+            end = self.time + timeout
+            while not condition():
+                if self.time >= end - 1e-12:
+                    return False
+                self.driver()
+            return True
+        deadline = _time.monotonic() + timeout
+        while not condition():
+            if _time.monotonic() >= deadline:
+                return False
+            _time.sleep(min(self.dt, 0.001))
+        return True
+
+    def _unique_handles(self) -> list[TaskHandle]:
+        return list({id(h): h for h in self._handles.values()}.values())

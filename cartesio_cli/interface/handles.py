@@ -1,0 +1,564 @@
+"""Task handles: the per-task part of the :class:`CartesianInterface` API.
+
+A handle owns the *reference generation* of its task: online pose targets through a
+jerk-limited Ruckig filter, timed waypoints, velocity references with a time-to-live, the
+control mode and the base link. Every tick :meth:`TaskHandle.update` writes the task's
+reference and feed-forward velocity, which the controller then solves for.
+
+Poses are ``pinocchio.SE3`` in the task's base link; twists are ``[v, ω]`` (6-D).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from enum import StrEnum
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.interface.trajectory import MotionLimits, OnlinePoseFilter, WaypointTrajectory
+from cartesio_cli.tasks.base import Task
+from cartesio_cli.tasks.cartesian import CartesianTask
+from cartesio_cli.tasks.com import ComTask
+from cartesio_cli.tasks.gaze import GazeTask
+from cartesio_cli.tasks.postural import PosturalTask
+
+if TYPE_CHECKING:
+    from cartesio_cli.interface.base import CartesianInterface
+
+
+class ControlMode(StrEnum):
+    """How a task is driven: pose references, twist references, or not at all."""
+
+    POSITION = "position"
+    VELOCITY = "velocity"
+    DISABLED = "disabled"
+
+
+class TaskState(StrEnum):
+    """``reaching`` while a trajectory or target is under way, ``online`` otherwise."""
+
+    ONLINE = "online"
+    REACHING = "reaching"
+
+
+DEFAULT_VELOCITY_TTL = 0.1
+
+
+def _finite(name: str, value: Any, shape: tuple[int, ...], task: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float).reshape(shape)
+    except (TypeError, ValueError):
+        raise CartesioError(f"{name} must have shape {shape}, got {value!r}", task=task) from None
+    if not np.all(np.isfinite(array)):
+        raise CartesioError(f"{name} is not finite: {array.tolist()}", task=task)
+    return array
+
+
+def _checked_pose(pose: pin.SE3, task: str, what: str = "pose") -> pin.SE3:
+    """A finite pose with a proper rotation (orthonormal, det +1)."""
+    if not isinstance(pose, pin.SE3):
+        raise CartesioError(f"{what} must be a pinocchio.SE3, got {type(pose).__name__}", task=task)
+    translation = _finite(f"{what} translation", pose.translation, (3,), task)
+    rotation = _finite(f"{what} rotation", pose.rotation, (3, 3), task)
+    if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
+        raise CartesioError(f"{what} rotation is not a rotation matrix", task=task)
+    return pin.SE3(rotation, translation)
+
+
+def pose_from_quaternion(
+    position: Sequence[float], quaternion_xyzw: Sequence[float], task: str
+) -> pin.SE3:
+    """A pose from a position and an ``[x, y, z, w]`` quaternion that must be unit (1e-3)."""
+    p = _finite("position", position, (3,), task)
+    q = _finite("quaternion", quaternion_xyzw, (4,), task)
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > 1e-3:
+        raise CartesioError(f"quaternion {q.tolist()} is not unit (norm {norm:.4g})", task=task)
+    return pin.SE3(pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix(), p)
+
+
+class TaskHandle:
+    """What every task offers: activation, gain (lambda) and weight."""
+
+    kind = "Task"
+
+    def __init__(self, ci: CartesianInterface, task: Task) -> None:
+        self._ci = ci
+        self.task = task
+        self.name = task.name
+
+    def _error(self, message: str, **kw: Any) -> CartesioError:
+        return CartesioError(message, task=self.name, **kw)
+
+    # ------------------------------------------------------------------ properties
+    def set_active(self, active: bool) -> None:
+        """Include the task in the problem (``True``) or leave it out."""
+        if not isinstance(active, bool | np.bool_):
+            raise self._error(f"active must be true or false, got {active!r}")
+        if active and not self.task.active:
+            self.reset()  # re-enabled: hold where the robot is now, no jump
+        self.task.active = bool(active)
+
+    def get_active(self) -> bool:
+        """Whether the task is part of the problem."""
+        return self.task.active
+
+    def set_lambda(self, value: float) -> None:
+        """Fraction of the error corrected per control period (>= 0)."""
+        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+            raise self._error(f"lambda must be a finite number >= 0, got {value!r}")
+        self.task.lambda_ = float(value)
+
+    def get_lambda(self) -> float:
+        """The task's gain."""
+        return self.task.lambda_
+
+    def set_weight(self, weight: float | Sequence[float]) -> None:
+        """Scalar or per-row weight (soft priority inside the level), >= 0."""
+        rows = len(self.task.rows)
+        w = (
+            np.broadcast_to(np.asarray(weight, dtype=float), (rows,))
+            if np.ndim(weight) == 0
+            else (np.asarray(weight, dtype=float))
+        )
+        if w.shape != (rows,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise self._error(f"weight must be >= 0, a number or {rows} numbers, got {weight!r}")
+        self.task.weights = w.copy()
+
+    def get_weight(self) -> np.ndarray:
+        """Per-row weights."""
+        return self.task.weights.copy()
+
+    def get_task_error(self) -> np.ndarray:
+        """The selected rows of the task error at the last solve."""
+        return self.task.e[self.task.rows].copy()
+
+    def properties(self) -> dict[str, Any]:
+        """A summary of the task's settings (for tools and the ROS API)."""
+        return {
+            "name": self.name,
+            "type": self.kind,
+            "active": self.get_active(),
+            "lambda": self.get_lambda(),
+            "weight": self.get_weight().tolist(),
+            "size": len(self.task.rows),
+        }
+
+    # ------------------------------------------------------------------ per tick
+    def update(self, time: float, dt: float) -> None:
+        """Write this tick's reference into the task (override in subclasses)."""
+
+    def reset(self) -> None:
+        """Hold the current state: the reference becomes the current pose/posture."""
+        self.task.reset_reference()
+
+
+class ReferenceHandle(TaskHandle):
+    """Reference generation shared by pose-like tasks (Cartesian, Gaze, Com).
+
+    Online targets pass a jerk-limited Ruckig filter, waypoints a C² trajectory; in velocity
+    mode the twist command drives the filter's velocity interface and expires after
+    :attr:`velocity_ttl`. Subclasses say how the task's reference reads and writes as a pose.
+    """
+
+    def __init__(self, ci: CartesianInterface, task: Task) -> None:
+        super().__init__(ci, task)
+        self.limits = MotionLimits()
+        self.mode = ControlMode.POSITION if task.active else ControlMode.DISABLED
+        self.velocity_ttl = DEFAULT_VELOCITY_TTL
+        self._filter = OnlinePoseFilter(ci.dt, self.limits, self._read_reference())
+        self._trajectory: WaypointTrajectory | None = None
+        self._twist_command = np.zeros(6)
+        self._twist_frame: str | None = None
+        self._twist_time = -math.inf
+        self._applied_twist: np.ndarray | None = None
+        self._moving = False
+
+    # ------------------------------------------------------------------ pose access
+    def _read_reference(self) -> pin.SE3:
+        raise NotImplementedError
+
+    def _write_reference(self, pose: pin.SE3, twist: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _velocity_reference(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _base_link(self) -> str:
+        return "world"
+
+    def get_current_pose(self) -> pin.SE3:
+        """The task's pose now (in its base link)."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ references
+    def set_pose_reference(self, pose: pin.SE3) -> None:
+        """Go to ``pose`` (in the base link) through the jerk-limited online filter."""
+        pose = _checked_pose(pose, self.name)
+        self._require_mode(ControlMode.POSITION, "pose references")
+        self._trajectory = None
+        self._filter.set_target(pose)
+        self._moving = True
+
+    def set_waypoints(
+        self, waypoints: Sequence[tuple[float, pin.SE3]], incremental: bool = False
+    ) -> None:
+        """Pass through timed poses (times in seconds from now, strictly increasing).
+
+        With ``incremental`` each pose is relative to the current reference: its translation
+        is added and its rotation applied on the left (both in the base link). Velocity is
+        continuous at intermediate waypoints; the task is ``reaching`` until the last one.
+        Raises if the timing would exceed the task's velocity or acceleration limits.
+        """
+        self._require_mode(ControlMode.POSITION, "waypoints")
+        if not waypoints:
+            raise self._error("set_waypoints needs at least one (time, pose)")
+        start = self._filter.pose()
+        now = self._ci.time
+        timed: list[tuple[float, pin.SE3]] = []
+        for i, item in enumerate(waypoints):
+            try:
+                t, pose = item
+            except (TypeError, ValueError):
+                raise self._error(f"waypoint {i} must be (time, pose), got {item!r}") from None
+            pose = _checked_pose(pose, self.name, f"waypoint {i}")
+            if incremental:
+                pose = pin.SE3(pose.rotation @ start.rotation, start.translation + pose.translation)
+            if isinstance(t, bool) or not (isinstance(t, int | float) and math.isfinite(t)):
+                raise self._error(f"waypoint {i} has a non-finite time {t!r}")
+            timed.append((now + float(t), pose))
+        try:
+            trajectory = WaypointTrajectory(timed, start, now, self.limits)
+        except ValueError as exc:
+            raise self._error(str(exc)) from None
+        violations = trajectory.check_limits()
+        if violations:
+            raise self._error(
+                "waypoints too fast for the task's limits: " + "; ".join(map(str, violations))
+            )
+        self._trajectory = trajectory
+        self._moving = True
+
+    def set_velocity_reference(self, twist: Sequence[float], frame: str | None = None) -> None:
+        """Move at ``twist`` ([v, ω], in ``frame`` axes; default the base link) for a while.
+
+        Only in velocity mode. The command expires after :attr:`velocity_ttl` seconds (the
+        reference then brakes to rest within the acceleration limits): a dead client stops.
+        """
+        command = _finite("twist", twist, (6,), self.name)
+        self._require_mode(ControlMode.VELOCITY, "velocity references")
+        if frame is not None and not self._ci.robot.has_frame(frame):
+            raise self._error(
+                f"unknown frame '{frame}'",
+                suggestions=close_matches(frame, self._ci.robot.frame_names),
+            )
+        self._twist_command = command
+        self._twist_frame = frame
+        self._twist_time = self._ci.time
+        self._applied_twist = None
+        self._moving = True
+
+    def abort(self) -> None:
+        """Stop any motion: brake to rest within the acceleration and jerk limits, then hold."""
+        if self._trajectory is not None:
+            pose, twist = self._trajectory.sample(self._ci.time)
+            self._filter.reset(pose, twist)
+            self._trajectory = None
+        self._twist_time = -math.inf
+        self._filter.brake()
+        self._moving = True
+
+    def get_pose_reference(self) -> tuple[pin.SE3, np.ndarray]:
+        """The current reference pose and twist (in the base link)."""
+        return self._read_reference(), self._velocity_reference()
+
+    def get_task_state(self) -> TaskState:
+        """``reaching`` while a target, waypoints or a velocity command are under way."""
+        return TaskState.REACHING if self._moving else TaskState.ONLINE
+
+    def wait_reach(self, timeout: float) -> bool:
+        """Block until the task is ``online`` (True) or ``timeout`` seconds pass (False)."""
+        return self._ci.wait_until(lambda: not self._moving, timeout)
+
+    # ------------------------------------------------------------------ settings
+    def set_control_mode(self, mode: str | ControlMode) -> None:
+        """``position``, ``velocity`` or ``disabled``; switching holds the current pose."""
+        try:
+            new = ControlMode(mode)
+        except ValueError:
+            names = [m.value for m in ControlMode]
+            raise self._error(
+                f"unknown control mode '{mode}'", suggestions=close_matches(str(mode), names)
+            ) from None
+        if new == self.mode:
+            return
+        if new == ControlMode.DISABLED:
+            self.task.active = False
+        else:
+            if self.mode == ControlMode.DISABLED:
+                self.task.active = True
+            self.reset()
+        self.mode = new
+
+    def get_control_mode(self) -> ControlMode:
+        """The current control mode."""
+        return self.mode
+
+    def set_active(self, active: bool) -> None:
+        """Include the task in the problem or leave it out (same as mode ``disabled``)."""
+        super().set_active(active)
+        if active and self.mode == ControlMode.DISABLED:
+            self.mode = ControlMode.POSITION
+        elif not active:
+            self.mode = ControlMode.DISABLED
+
+    def set_velocity_limits(self, linear: float, angular: float) -> None:
+        """Peak linear (m/s) and angular (rad/s) reference velocity."""
+        self._set_limits("velocity", linear, angular)
+
+    def set_acceleration_limits(self, linear: float, angular: float) -> None:
+        """Peak linear (m/s²) and angular (rad/s²) reference acceleration."""
+        self._set_limits("acceleration", linear, angular)
+
+    def set_jerk_limits(self, linear: float, angular: float) -> None:
+        """Peak linear (m/s³) and angular (rad/s³) reference jerk."""
+        self._set_limits("jerk", linear, angular)
+
+    def get_limits(self) -> MotionLimits:
+        """The reference limits in use."""
+        return self._filter.limits
+
+    def _set_limits(self, what: str, linear: float, angular: float) -> None:
+        for label, value in (("linear", linear), ("angular", angular)):
+            if isinstance(value, bool) or not (
+                isinstance(value, int | float) and math.isfinite(value) and value > 0
+            ):
+                raise self._error(f"{label} {what} limit must be a positive number, got {value!r}")
+        limits = self._filter.limits
+        setattr(limits, f"max_linear_{what}", float(linear))
+        setattr(limits, f"max_angular_{what}", float(angular))
+        self._filter.set_limits(limits)
+        self.limits = limits
+
+    def properties(self) -> dict[str, Any]:
+        props = super().properties()
+        props.update(
+            base_link=self._base_link(),
+            control_mode=self.mode.value,
+            state=self.get_task_state().value,
+        )
+        return props
+
+    def _require_mode(self, mode: ControlMode, what: str) -> None:
+        if self.mode != mode:
+            raise self._error(
+                f"{what} need {mode.value} mode, the task is in {self.mode.value} mode "
+                f"(call set_control_mode('{mode.value}') first)"
+            )
+
+    # ------------------------------------------------------------------ per tick
+    def reset(self) -> None:
+        """Hold: the reference becomes the current pose, at rest."""
+        self.task.reset_reference()
+        self._trajectory = None
+        self._twist_time = -math.inf
+        self._filter.reset(self._read_reference())
+        self._moving = False
+
+    def update(self, time: float, dt: float) -> None:
+        if self.mode == ControlMode.DISABLED or not self._moving:
+            return
+        if self._trajectory is not None:
+            pose, twist = self._trajectory.sample(time)
+            self._write_reference(pose, twist)
+            if time >= self._trajectory.end_time:
+                self._filter.reset(pose)
+                self._trajectory = None
+                self._moving = False
+            return
+        if self.mode == ControlMode.VELOCITY:
+            alive = time - self._twist_time <= self.velocity_ttl + 1e-12
+            target = self._twist_in_base() if alive else np.zeros(6)
+            if self._applied_twist is None or not np.array_equal(target, self._applied_twist):
+                self._filter.set_target_velocity(target)
+                self._applied_twist = target
+        pose = self._filter.step()
+        self._write_reference(pose, self._filter.velocity())
+        expired = time - self._twist_time > self.velocity_ttl
+        if self._filter.is_settled() and (self.mode == ControlMode.POSITION or expired):
+            self._moving = False
+            self._write_reference(pose, np.zeros(6))
+
+    def _twist_in_base(self) -> np.ndarray:
+        """The twist command in base-link axes (it may be given in any frame)."""
+        frame, base = self._twist_frame, self._base_link()
+        if frame is None or frame == base:
+            return self._twist_command
+        robot = self._ci.robot
+        rotation = robot.pose(robot.frame_id(frame), robot.frame_id(base)).rotation
+        return np.r_[rotation @ self._twist_command[:3], rotation @ self._twist_command[3:]]
+
+
+class CartesianHandle(ReferenceHandle):
+    """A 6-D pose task (also Gaze: the reference's translation is the point looked at)."""
+
+    kind = "Cartesian"
+
+    def __init__(self, ci: CartesianInterface, task: CartesianTask | GazeTask) -> None:
+        self.ctask = task
+        super().__init__(ci, task)
+        self.kind = task.kind
+
+    def _read_reference(self) -> pin.SE3:
+        return self.ctask.reference.copy()
+
+    def _write_reference(self, pose: pin.SE3, twist: np.ndarray) -> None:
+        self.ctask.reference = pose
+        self.ctask.velocity_reference[:] = twist
+
+    def _velocity_reference(self) -> np.ndarray:
+        return self.ctask.velocity_reference.copy()
+
+    def _base_link(self) -> str:
+        return self.ctask.base_link
+
+    def get_current_pose(self) -> pin.SE3:
+        return self.ctask.current_pose()
+
+    def get_distal_link(self) -> str:
+        """The link the task moves."""
+        return self.ctask.distal_link
+
+    def set_base_link(self, base_link: str) -> None:
+        """Express the task in another base link, without moving the robot.
+
+        The current reference is re-expressed in the new base; references sent after the
+        switch are in the new base.
+        """
+        if not isinstance(self.ctask, CartesianTask):
+            raise self._error("only Cartesian tasks can change base link")
+        if not isinstance(base_link, str) or not self._ci.robot.has_frame(base_link):
+            raise self._error(
+                f"unknown base link '{base_link}'",
+                suggestions=close_matches(str(base_link), self._ci.robot.frame_names),
+            )
+        if base_link == self.ctask.base_link:
+            return
+        if base_link == self.ctask.distal_link:
+            raise self._error("the base link cannot be the distal link itself")
+        self.ctask.set_base(base_link)
+        self._trajectory = None
+        self._twist_time = -math.inf
+        self._filter.reset(self.ctask.reference)
+        self.ctask.velocity_reference[:] = 0.0
+        self._moving = False
+
+    def get_base_link(self) -> str:
+        """The frame the task is expressed in."""
+        return self.ctask.base_link
+
+    def properties(self) -> dict[str, Any]:
+        props = super().properties()
+        props["distal_link"] = self.ctask.distal_link
+        return props
+
+
+class ComHandle(ReferenceHandle):
+    """The centre of mass: a position reference (world), same filter and modes."""
+
+    kind = "Com"
+
+    def __init__(self, ci: CartesianInterface, task: ComTask) -> None:
+        self.com_task = task
+        super().__init__(ci, task)
+
+    def _read_reference(self) -> pin.SE3:
+        return pin.SE3(np.eye(3), self.com_task.reference.copy())
+
+    def _write_reference(self, pose: pin.SE3, twist: np.ndarray) -> None:
+        self.com_task.reference = pose.translation.copy()
+        self.com_task.velocity_reference[:] = twist[:3]
+
+    def _velocity_reference(self) -> np.ndarray:
+        return np.r_[self.com_task.velocity_reference, np.zeros(3)]
+
+    def get_current_pose(self) -> pin.SE3:
+        return pin.SE3(np.eye(3), self.get_current_position())
+
+    def set_position_reference(self, position: Sequence[float]) -> None:
+        """Move the centre of mass to ``position`` (world)."""
+        self.set_pose_reference(pin.SE3(np.eye(3), _finite("position", position, (3,), self.name)))
+
+    def get_position_reference(self) -> np.ndarray:
+        """The current CoM reference."""
+        return self.com_task.reference.copy()
+
+    def get_current_position(self) -> np.ndarray:
+        """The CoM now."""
+        return self._ci.robot.com()
+
+
+class PosturalHandle(TaskHandle):
+    """Joint-space posture: references by joint name."""
+
+    kind = "Postural"
+
+    def __init__(self, ci: CartesianInterface, task: PosturalTask) -> None:
+        super().__init__(ci, task)
+        self.ptask = task
+
+    def set_reference_posture(self, posture: dict[str, float]) -> None:
+        """New reference positions for the named joints (others keep theirs)."""
+        robot = self._ci.robot
+        model = robot.model
+        updates: list[tuple[int, float]] = []
+        for joint, value in posture.items():
+            if joint not in robot.joint_names:
+                raise self._error(
+                    f"unknown joint '{joint}'",
+                    suggestions=close_matches(str(joint), robot.joint_names),
+                )
+            if not (isinstance(value, int | float) and math.isfinite(value)):
+                raise self._error(f"joint '{joint}': position must be finite, got {value!r}")
+            iv = robot.dof_index(joint)
+            lo, hi = robot.q_lower[iv], robot.q_upper[iv]
+            if not lo <= value <= hi:
+                raise self._error(f"joint '{joint}': {value} is outside its limits [{lo}, {hi}]")
+            updates.append((model.joints[model.getJointId(joint)].idx_q, float(value)))
+        for index, value in updates:
+            self.ptask.reference[index] = value
+
+    def get_reference_posture(self) -> dict[str, float]:
+        """The reference position of every joint."""
+        return self._posture(self.ptask.reference)
+
+    def get_current_posture(self) -> dict[str, float]:
+        """The position of every joint now."""
+        return self._posture(self._ci.robot.q)
+
+    def _posture(self, q: np.ndarray) -> dict[str, float]:
+        model = self._ci.robot.model
+        out: dict[str, float] = {}
+        for name in self._ci.robot.joint_names:
+            joint = model.joints[model.getJointId(name)]
+            if joint.nq == 1:
+                out[name] = float(q[joint.idx_q])
+        return out
+
+
+def make_handle(ci: CartesianInterface, task: Task) -> TaskHandle:
+    """The handle class matching a task's kind."""
+    factories: dict[type, Callable[[CartesianInterface, Any], TaskHandle]] = {
+        CartesianTask: CartesianHandle,
+        GazeTask: CartesianHandle,
+        ComTask: ComHandle,
+        PosturalTask: PosturalHandle,
+    }
+    for kind, factory in factories.items():
+        if isinstance(task, kind):
+            return factory(ci, task)
+    return TaskHandle(ci, task)
