@@ -191,6 +191,10 @@ class ReferenceHandle(TaskHandle):
     def _base_link(self) -> str:
         return "world"
 
+    def get_base_link(self) -> str:
+        """The frame the task is expressed in."""
+        return self._base_link()
+
     def get_current_pose(self) -> pin.SE3:
         """The task's pose now (in its base link)."""
         raise NotImplementedError
@@ -456,10 +460,6 @@ class CartesianHandle(ReferenceHandle):
         self._filter.reset(self.ctask.reference)
         self.ctask.velocity_reference[:] = 0.0
         self._moving = False
-
-    def get_base_link(self) -> str:
-        """The frame the task is expressed in."""
-        return self.ctask.base_link
 
     def properties(self) -> dict[str, Any]:
         props = super().properties()

@@ -10,9 +10,11 @@ import numpy as np
 
 from cartesio_cli.backends.base import Backend
 from cartesio_cli.controllers.registry import controller_class
+from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.base import CartesianInterface
 from cartesio_cli.interface.targets import TargetSchedule
 from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.runtime.commands import Command, CommandQueue
 from cartesio_cli.solver.hqp import HqpResult
 from cartesio_cli.stack.problem import Problem
 
@@ -69,13 +71,19 @@ class ControlLoop:
         self.schedule = schedule
         self.feedback = feedback
         self.time = 0.0
+        self.ticks = 0
         self.q = backend.read().q.copy()
         self.v = np.zeros(robot.nv)
         self.stats = RunStats()
+        self.commands = CommandQueue()
+        # Called with (time, command, error message or None) for every applied command.
+        self.command_listeners: list[Callable[[float, Command, str | None], None]] = []
+        self.last_compute_time = 0.0
 
     def tick(self) -> HqpResult:
-        """One control period."""
+        """One control period: apply queued commands, then read, solve, command."""
         start = _time.perf_counter()
+        self._apply_commands()
         if self.feedback:
             state = self.backend.read()
             self.q = state.q.copy()
@@ -87,13 +95,30 @@ class ControlLoop:
         self.q = self.robot.integrate(self.q, self.v, self.dt)
         self.backend.write(self.q, self.v)
         elapsed = _time.perf_counter() - start
+        self.last_compute_time = elapsed
         self.backend.step(self.dt)
         self.time += self.dt
+        self.ticks += 1
         pos, vel = self.robot.limit_violation(self.q, self.v)
         self.stats.position_violations += pos
         self.stats.velocity_violations += vel
         self.stats.record(result, elapsed)
         return result
+
+    def _apply_commands(self) -> None:
+        for command, future in self.commands.drain():
+            error: str | None = None
+            try:
+                self.robot.update(self.q)
+                future.set_result(command.apply(self))
+            except CartesioError as exc:
+                error = exc.format()
+                future.set_exception(exc)
+            except Exception as exc:  # a bug in a command must not stop the robot
+                error = f"internal error: {type(exc).__name__}: {exc}"
+                future.set_exception(CartesioError(error, task=command.task))
+            for listener in self.command_listeners:
+                listener(self.time, command, error)
 
     def load_controller(self, name: str, problem: Problem | None = None) -> CartesianInterface:
         """Replace the running controller by the implementation registered as ``name``.

@@ -1,0 +1,272 @@
+"""Clients: the CartesianInterface API over a transport (a running loop, or ROS 2).
+
+``client.get_task("LeftArm").set_pose_reference(pose)`` reads the same whether the
+controller runs in this process (:class:`LocalTransport` over a
+:class:`~cartesio_cli.runtime.runner.RealtimeRunner`) or in a server on the network
+(``cartesio_cli.ros.RosClient``). Calls become :class:`Command`\\ s applied by the control
+loop at its next tick; queries read the latest :class:`Snapshot`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from cartesio_cli.errors import CartesioError, unknown_name_error
+from cartesio_cli.runtime.commands import Command, pose_to_dict
+from cartesio_cli.runtime.runner import RealtimeRunner
+from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
+
+
+class Transport(Protocol):
+    """How a client reaches a controller."""
+
+    def call(self, command: Command, timeout: float) -> Any:
+        """Apply a command; return its result or raise :class:`CartesioError`."""
+        ...
+
+    def snapshot(self) -> Snapshot:
+        """The latest published state."""
+        ...
+
+    def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
+        """Block until a snapshot of tick >= ``tick`` exists (None on timeout)."""
+        ...
+
+
+class LocalTransport:
+    """A client of a :class:`RealtimeRunner` in this process."""
+
+    def __init__(self, runner: RealtimeRunner, source: str = "api") -> None:
+        self.runner = runner
+        self.source = source
+
+    def call(self, command: Command, timeout: float) -> Any:
+        if command.source != self.source:
+            command = Command(command.method, command.task, command.args, self.source)
+        future = self.runner.submit(command)
+        try:
+            return future.result(timeout)
+        except TimeoutError:
+            raise CartesioError(
+                f"no answer from the control loop within {timeout} s", task=command.task
+            ) from None
+
+    def snapshot(self) -> Snapshot:
+        latest = self.runner.latest
+        if latest is None:
+            raise CartesioError("the control loop has not published any state yet")
+        return latest
+
+    def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
+        return self.runner.wait_for_tick(tick, timeout)
+
+
+class TaskProxy:
+    """One task of a remote (or threaded) controller; same methods as the handles."""
+
+    def __init__(self, client: CartesianClient, name: str) -> None:
+        self._client = client
+        self.name = name
+
+    # ------------------------------------------------------------------ plumbing
+    def _call(self, method: str, **args: Any) -> Any:
+        return self._client.call(Command(method, self.name, args))
+
+    def _state(self) -> TaskSnapshot:
+        return self._client.task_snapshot(self.name)
+
+    @property
+    def kind(self) -> str:
+        """Cartesian, Com, Postural, Gaze or Subtask."""
+        return self._state().kind
+
+    # ------------------------------------------------------------------ commands
+    def set_pose_reference(self, pose: pin.SE3) -> None:
+        """Go to ``pose`` (in the base link), jerk-limited."""
+        self._call("set_pose_reference", pose=pose_to_dict(pose))
+
+    def set_waypoints(
+        self, waypoints: Sequence[tuple[float, pin.SE3]], incremental: bool = False
+    ) -> None:
+        """Timed poses (seconds from now)."""
+        self._call(
+            "set_waypoints",
+            waypoints=[[float(t), pose_to_dict(p)] for t, p in waypoints],
+            incremental=incremental,
+        )
+
+    def set_velocity_reference(self, twist: Sequence[float], frame: str | None = None) -> None:
+        """Twist ``[v, ω]`` in ``frame`` axes (velocity mode; expires after the TTL)."""
+        self._call("set_velocity_reference", twist=[float(x) for x in twist], frame=frame)
+
+    def set_position_reference(self, position: Sequence[float]) -> None:
+        """Com: a position in the world."""
+        self._call("set_position_reference", position=[float(x) for x in position])
+
+    def set_reference_posture(self, posture: dict[str, float]) -> None:
+        """Postural: joint positions by name."""
+        self._call("set_reference_posture", posture={k: float(v) for k, v in posture.items()})
+
+    def abort(self) -> None:
+        """Brake to rest."""
+        self._call("abort")
+
+    def set_base_link(self, base_link: str) -> None:
+        """Re-express the task in another link."""
+        self._call("set_base_link", base_link=base_link)
+
+    def set_control_mode(self, mode: str) -> None:
+        """``position``, ``velocity`` or ``disabled``."""
+        self._call("set_control_mode", mode=str(mode))
+
+    def set_active(self, active: bool) -> None:
+        """Activate or deactivate the task."""
+        self._call("set_active", active=bool(active))
+
+    def set_lambda(self, value: float) -> None:
+        """The task gain."""
+        self._call("set_lambda", value=float(value))
+
+    def set_weight(self, weight: float | Sequence[float]) -> None:
+        """Soft-priority weight."""
+        w: Any = float(weight) if np.ndim(weight) == 0 else [float(x) for x in weight]  # type: ignore[arg-type, union-attr]
+        self._call("set_weight", weight=w)
+
+    def set_velocity_limits(self, linear: float, angular: float) -> None:
+        """Reference velocity limits."""
+        self._call("set_velocity_limits", linear=float(linear), angular=float(angular))
+
+    def set_acceleration_limits(self, linear: float, angular: float) -> None:
+        """Reference acceleration limits."""
+        self._call("set_acceleration_limits", linear=float(linear), angular=float(angular))
+
+    def set_jerk_limits(self, linear: float, angular: float) -> None:
+        """Reference jerk limits."""
+        self._call("set_jerk_limits", linear=float(linear), angular=float(angular))
+
+    # ------------------------------------------------------------------ queries
+    def get_pose_reference(self) -> tuple[pin.SE3, np.ndarray]:
+        """Reference pose and twist."""
+        state = self._state()
+        if state.reference is None or state.velocity_reference is None:
+            raise CartesioError(f"a {state.kind} task has no pose reference", task=self.name)
+        return state.reference, state.velocity_reference
+
+    def get_current_pose(self) -> pin.SE3:
+        """The task's pose at the last published tick."""
+        state = self._state()
+        if state.pose is None:
+            raise CartesioError(f"a {state.kind} task has no pose", task=self.name)
+        return state.pose
+
+    def get_reference_posture(self) -> dict[str, float]:
+        """Postural: the reference joint positions."""
+        state = self._state()
+        if state.posture_reference is None:
+            raise CartesioError(f"a {state.kind} task has no posture", task=self.name)
+        return dict(state.posture_reference)
+
+    def get_task_state(self) -> str:
+        """``online`` or ``reaching``."""
+        return self._state().state
+
+    def get_control_mode(self) -> str:
+        """The control mode."""
+        return self._state().control_mode
+
+    def get_base_link(self) -> str:
+        """The base link."""
+        return self._state().base_link
+
+    def get_active(self) -> bool:
+        """Whether the task is active."""
+        return self._state().active
+
+    def get_lambda(self) -> float:
+        """The task gain."""
+        return self._state().lambda_
+
+    def get_weight(self) -> np.ndarray:
+        """Per-row weights."""
+        return self._state().weight
+
+    def get_task_error(self) -> np.ndarray:
+        """The task error at the last published tick."""
+        return self._state().error
+
+    def wait_reach(self, timeout: float) -> bool:
+        """Wait until the task is ``online`` again; False after ``timeout`` seconds."""
+        return self._client.wait_until(lambda s: s.tasks[self.name].state == "online", timeout)
+
+
+class CartesianClient:
+    """The CartesianInterface API over a :class:`Transport`."""
+
+    def __init__(self, transport: Transport, timeout: float = 5.0) -> None:
+        self.transport = transport
+        self.timeout = timeout
+        self._proxies: dict[str, TaskProxy] = {}
+        self._fence = -1  # wait for snapshots newer than the last applied command
+
+    def call(self, command: Command) -> Any:
+        """Apply a command and remember the tick after which its effect is visible."""
+        result = self.transport.call(command, self.timeout)
+        self._fence = self.transport.snapshot().tick + 1
+        return result
+
+    def task_snapshot(self, name: str) -> TaskSnapshot:
+        """A task's latest state (after the last command took effect)."""
+        snapshot = self._fresh_snapshot()
+        if name not in snapshot.tasks:
+            raise unknown_name_error("task", name, list(snapshot.tasks))
+        return snapshot.tasks[name]
+
+    def _fresh_snapshot(self) -> Snapshot:
+        if self._fence >= 0:
+            fresh = self.transport.wait_for_tick(self._fence, self.timeout)
+            if fresh is not None:
+                return fresh
+        return self.transport.snapshot()
+
+    def get_task(self, name: str) -> TaskProxy:
+        """A proxy for the task ``name``."""
+        if name not in self._fresh_snapshot().tasks:
+            raise unknown_name_error("task", name, self.get_task_list())
+        return self._proxies.setdefault(name, TaskProxy(self, name))
+
+    def get_task_list(self) -> list[str]:
+        """Every task's name."""
+        return list(self._fresh_snapshot().tasks)
+
+    def get_solution(self) -> np.ndarray:
+        """The last joint velocities."""
+        return self._fresh_snapshot().v
+
+    def get_state(self) -> Snapshot:
+        """The latest snapshot."""
+        return self._fresh_snapshot()
+
+    def reset(self) -> None:
+        """Every task holds the current state."""
+        self.call(Command("reset"))
+
+    def load_controller(self, name: str) -> str:
+        """Swap the running controller implementation."""
+        return str(self.call(Command("load_controller", None, {"name": name})))
+
+    def wait_until(self, condition: Any, timeout: float) -> bool:
+        """Wait until ``condition(snapshot)`` holds (True) or ``timeout`` passes (False)."""
+        deadline = time.monotonic() + timeout
+        snapshot = self._fresh_snapshot()
+        while not condition(snapshot):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            newer = self.transport.wait_for_tick(snapshot.tick + 1, min(remaining, 0.5))
+            snapshot = newer if newer is not None else self.transport.snapshot()
+        return True

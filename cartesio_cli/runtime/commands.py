@@ -1,0 +1,162 @@
+"""Commands: calls on the CartesianInterface as plain data.
+
+Every face (ROS 2, REPL, behaviours, web page, the Python API through a runtime) turns what
+it wants into a :class:`Command`. The control loop applies queued commands at the start of
+a tick — never from another thread — and the recorder stores them, so a run can be replayed
+by re-issuing them at the same ticks.
+
+Arguments are JSON-friendly: a pose is ``{"position": [x, y, z], "quaternion": [x, y, z, w]}``
+(the quaternion must be unit), a twist a list of 6 numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+from concurrent.futures import Future
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.interface.handles import pose_from_quaternion
+
+if TYPE_CHECKING:
+    from cartesio_cli.runtime.loop import ControlLoop
+
+# Methods a command may call, by target: per task (on its handle) or global.
+TASK_METHODS = {
+    "set_pose_reference": ("pose",),
+    "set_waypoints": ("waypoints", "incremental"),
+    "set_velocity_reference": ("twist", "frame"),
+    "abort": (),
+    "set_base_link": ("base_link",),
+    "set_control_mode": ("mode",),
+    "set_active": ("active",),
+    "set_lambda": ("value",),
+    "set_weight": ("weight",),
+    "set_velocity_limits": ("linear", "angular"),
+    "set_acceleration_limits": ("linear", "angular"),
+    "set_jerk_limits": ("linear", "angular"),
+    "set_position_reference": ("position",),
+    "set_reference_posture": ("posture",),
+}
+GLOBAL_METHODS = {"reset": (), "load_controller": ("name",)}
+
+
+def pose_to_dict(pose: pin.SE3) -> dict[str, list[float]]:
+    """``{"position": [...], "quaternion": [x, y, z, w]}`` for a pose."""
+    q = pin.Quaternion(pose.rotation)
+    return {"position": pose.translation.tolist(), "quaternion": [q.x, q.y, q.z, q.w]}
+
+
+def pose_from_dict(data: Any, task: str) -> pin.SE3:
+    """The inverse of :func:`pose_to_dict`, validating shape, finiteness and unit norm."""
+    if not isinstance(data, dict) or set(data) != {"position", "quaternion"}:
+        raise CartesioError(f"a pose is {{position, quaternion}}, got {data!r}", task=task)
+    return pose_from_quaternion(data["position"], data["quaternion"], task)
+
+
+@dataclass(frozen=True)
+class Command:
+    """One call: ``method`` on task ``task`` (or globally when ``task`` is None)."""
+
+    method: str
+    task: str | None = None
+    args: dict[str, Any] = field(default_factory=dict)
+    source: str = "api"
+
+    def validate(self) -> None:
+        """Check the method and argument names (values are checked when applied)."""
+        table = GLOBAL_METHODS if self.task is None else TASK_METHODS
+        if self.method not in table:
+            raise CartesioError(
+                f"unknown {'global' if self.task is None else 'task'} command '{self.method}'",
+                task=self.task,
+                suggestions=close_matches(self.method, table),
+            )
+        unknown = set(self.args) - set(table[self.method])
+        if unknown:
+            raise CartesioError(
+                f"command '{self.method}' takes {list(table[self.method])}, not {sorted(unknown)}",
+                task=self.task,
+            )
+
+    def apply(self, loop: ControlLoop) -> Any:
+        """Run the call on the loop's current controller; raises :class:`CartesioError`."""
+        self.validate()
+        if self.task is None:
+            if self.method == "reset":
+                loop.robot.update(loop.q)
+                return loop.controller.reset()
+            return loop.load_controller(str(self.args["name"])).name
+        handle: Any = loop.controller.get_task(self.task)
+        if not hasattr(handle, self.method):
+            raise CartesioError(f"a {handle.kind} task has no '{self.method}'", task=self.task)
+        return getattr(handle, self.method)(**self._decoded_args())
+
+    def _decoded_args(self) -> dict[str, Any]:
+        task = self.task or ""
+        args = dict(self.args)
+        if "pose" in args:
+            args["pose"] = pose_from_dict(args["pose"], task)
+        if "waypoints" in args:
+            args["waypoints"] = [
+                (float(t), pose_from_dict(p, task)) for t, p in _pairs(args["waypoints"], task)
+            ]
+        if "twist" in args:
+            args["twist"] = np.asarray(args["twist"], dtype=float)
+        return args
+
+    def to_json(self) -> str:
+        """A compact JSON line (for recordings)."""
+        return json.dumps(asdict(self), separators=(",", ":"))
+
+    @classmethod
+    def from_json(cls, text: str) -> Command:
+        """Parse :meth:`to_json` output."""
+        data = json.loads(text)
+        return cls(
+            data["method"], data.get("task"), data.get("args", {}), data.get("source", "api")
+        )
+
+
+def _pairs(waypoints: Any, task: str) -> list[tuple[Any, Any]]:
+    if not isinstance(waypoints, list) or not all(
+        isinstance(w, list | tuple) and len(w) == 2 for w in waypoints
+    ):
+        raise CartesioError("waypoints must be a list of [time, pose]", task=task)
+    return [(w[0], w[1]) for w in waypoints]
+
+
+class CommandQueue:
+    """Bounded, thread-safe hand-off of commands to the control loop.
+
+    :meth:`submit` returns a :class:`~concurrent.futures.Future` that the loop completes
+    with the call's result or its :class:`CartesioError` once the command was applied.
+    """
+
+    def __init__(self, maxsize: int = 1024) -> None:
+        self._queue: queue.Queue[tuple[Command, Future[Any]]] = queue.Queue(maxsize)
+
+    def submit(self, command: Command) -> Future[Any]:
+        """Queue a command (validated now); raises if the queue is full."""
+        command.validate()
+        future: Future[Any] = Future()
+        try:
+            self._queue.put_nowait((command, future))
+        except queue.Full:
+            raise CartesioError("the controller's command queue is full: retry later") from None
+        return future
+
+    def drain(self, limit: int = 256) -> list[tuple[Command, Future[Any]]]:
+        """Every queued command (at most ``limit``), oldest first, without blocking."""
+        items: list[tuple[Command, Future[Any]]] = []
+        while len(items) < limit:
+            try:
+                items.append(self._queue.get_nowait())
+            except queue.Empty:
+                break
+        return items

@@ -1,0 +1,180 @@
+"""The real-time runtime: the control loop in its own thread at a fixed rate.
+
+The loop thread never blocks on I/O: commands reach it through the loop's bounded
+:class:`~cartesio_cli.runtime.commands.CommandQueue` (drained at the start of each tick),
+and after each tick it publishes an immutable :class:`Snapshot` — the latest one is always
+readable as :attr:`RealtimeRunner.latest`, and subscribers get every one through bounded
+queues (a full queue drops, and counts, rather than stalling the loop).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.loop import ControlLoop
+from cartesio_cli.runtime.snapshot import Snapshot, take_snapshot
+
+
+@dataclass(frozen=True)
+class TimingSummary:
+    """Loop timing over the recent window (seconds)."""
+
+    ticks: int
+    period_mean: float
+    jitter_rms: float
+    jitter_p99: float
+    compute_p50: float
+    compute_p99: float
+    compute_max: float
+    overruns: int
+
+
+class TimingStats:
+    """Period (start to start) and compute time of the last ``window`` ticks."""
+
+    def __init__(self, period: float, window: int = 10_000) -> None:
+        self.period = period
+        self.periods: deque[float] = deque(maxlen=window)
+        self.computes: deque[float] = deque(maxlen=window)
+        self.overruns = 0
+        self.ticks = 0
+        self._last_start: float | None = None
+
+    def record(self, start: float, compute: float) -> None:
+        """Account one tick that started at ``start`` and computed for ``compute`` s."""
+        if self._last_start is not None:
+            self.periods.append(start - self._last_start)
+        self._last_start = start
+        self.computes.append(compute)
+        self.ticks += 1
+        if compute > self.period:
+            self.overruns += 1
+
+    def summary(self) -> TimingSummary:
+        """Jitter (RMS and p99 of |period − nominal|) and compute-time percentiles."""
+        periods = np.asarray(self.periods) if self.periods else np.full(1, self.period)
+        computes = np.asarray(self.computes) if self.computes else np.zeros(1)
+        deviation = np.abs(periods - self.period)
+        return TimingSummary(
+            ticks=self.ticks,
+            period_mean=float(periods.mean()),
+            jitter_rms=float(np.sqrt(np.mean(deviation**2))),
+            jitter_p99=float(np.percentile(deviation, 99)),
+            compute_p50=float(np.percentile(computes, 50)),
+            compute_p99=float(np.percentile(computes, 99)),
+            compute_max=float(computes.max()),
+            overruns=self.overruns,
+        )
+
+
+class RealtimeRunner:
+    """Runs a :class:`ControlLoop` in a thread, paced to wall-clock time.
+
+    ``snapshot_every`` publishes one snapshot per that many ticks; ``frames`` are link
+    poses to include in every snapshot (for TF).
+    """
+
+    def __init__(
+        self, loop: ControlLoop, snapshot_every: int = 1, frames: tuple[str, ...] = ()
+    ) -> None:
+        self.loop = loop
+        self.snapshot_every = max(1, snapshot_every)
+        self.frames = frames
+        self.timing = TimingStats(loop.dt)
+        self.latest: Snapshot | None = None
+        self.dropped = 0
+        self.error: BaseException | None = None
+        self._subscribers: list[queue.Queue[Snapshot]] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._published = threading.Condition()
+
+    # ------------------------------------------------------------------ control
+    def start(self) -> None:
+        """Start the loop thread (a first snapshot is available when this returns)."""
+        if self._thread is not None:
+            raise RuntimeError("the runner is already running")
+        self.loop.robot.update(self.loop.q)
+        self._publish(take_snapshot(self.loop, 0.0, self.frames))
+        self.loop.controller.driver = None  # waits are in wall-clock time now
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="cartesio-control", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the loop thread and wait for it."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    @property
+    def running(self) -> bool:
+        """Whether the loop thread is alive."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def submit(self, command: Command) -> Future[Any]:
+        """Queue a command for the next tick (see :class:`CommandQueue`)."""
+        return self.loop.commands.submit(command)
+
+    def subscribe(self, maxsize: int = 10_000) -> queue.Queue[Snapshot]:
+        """A queue that receives every published snapshot (dropping when full)."""
+        q: queue.Queue[Snapshot] = queue.Queue(maxsize)
+        self._subscribers.append(q)
+        return q
+
+    def unsubscribe(self, q: queue.Queue[Snapshot]) -> None:
+        """Stop delivering to ``q``."""
+        if q in self._subscribers:
+            self._subscribers.remove(q)
+
+    def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
+        """Block until a snapshot of tick >= ``tick`` is published; None on timeout."""
+        deadline = time.monotonic() + timeout
+        with self._published:
+            while self.latest is None or self.latest.tick < tick:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or not self.running:
+                    return None
+                self._published.wait(remaining)
+            return self.latest
+
+    # ------------------------------------------------------------------ loop thread
+    def _run(self) -> None:
+        period = self.loop.dt
+        deadline = time.perf_counter()
+        try:
+            while not self._stop.is_set():
+                start = time.perf_counter()
+                self.loop.tick()
+                compute = time.perf_counter() - start
+                self.timing.record(start, compute)
+                if self.loop.ticks % self.snapshot_every == 0:
+                    self._publish(take_snapshot(self.loop, compute, self.frames))
+                deadline += period
+                remaining = deadline - time.perf_counter()
+                if remaining > 0:
+                    time.sleep(remaining)
+                elif remaining < -period:
+                    deadline = time.perf_counter()  # late by a whole period: do not burst
+        except BaseException as exc:  # recorded for the caller; the thread ends cleanly
+            self.error = exc
+
+    def _publish(self, snapshot: Snapshot) -> None:
+        with self._published:
+            self.latest = snapshot
+            self._published.notify_all()
+        for q in self._subscribers:
+            try:
+                q.put_nowait(snapshot)
+            except queue.Full:
+                self.dropped += 1

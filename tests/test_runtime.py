@@ -1,0 +1,106 @@
+"""The threaded runtime: commands cross to the loop through the queue; clients see snapshots."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import ROOT
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.runtime.client import CartesianClient, LocalTransport
+from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.runner import RealtimeRunner
+from cartesio_cli.session import Session
+from cartesio_cli.stack import problem_from_dict
+
+PANDA = {
+    "robot": str(ROOT / "robots" / "panda.yaml"),
+    "stack": [["Hand"], ["Postural"]],
+    "constraints": ["JointLimits", "VelocityLimits"],
+    "Hand": {"type": "Cartesian", "distal_link": "panda_hand_tcp", "lambda": 0.2},
+    "Postural": {"type": "Postural", "lambda": 0.01},
+    "JointLimits": {"type": "JointLimits"},
+    "VelocityLimits": {"type": "VelocityLimits"},
+}
+
+
+@pytest.fixture
+def runner():  # type: ignore[no-untyped-def]
+    session = Session.build(problem_from_dict(PANDA))
+    runner = RealtimeRunner(session.loop)
+    runner.start()
+    yield runner
+    runner.stop()
+    assert runner.error is None
+
+
+def test_a_client_moves_a_task_through_the_running_loop(runner: RealtimeRunner) -> None:
+    client = CartesianClient(LocalTransport(runner))
+    hand = client.get_task("Hand")
+    start = hand.get_current_pose()
+    goal = pin.SE3(start.rotation, start.translation + [0.05, 0.0, -0.05])
+    hand.set_pose_reference(goal)
+    assert hand.get_task_state() == "reaching"
+    assert hand.wait_reach(5.0)
+    assert np.linalg.norm(hand.get_current_pose().translation - goal.translation) < 1e-4
+    timing = runner.timing.summary()
+    assert timing.ticks > 100 and timing.compute_p50 < runner.loop.dt
+
+
+def test_bad_commands_fail_with_a_clear_error_and_the_loop_keeps_running(
+    runner: RealtimeRunner,
+) -> None:
+    client = CartesianClient(LocalTransport(runner))
+    hand = client.get_task("Hand")
+    before = hand.get_pose_reference()[0]
+    with pytest.raises(CartesioError, match="not unit"):
+        client.call(
+            Command(
+                "set_pose_reference",
+                "Hand",
+                {"pose": {"position": [0, 0, 0], "quaternion": [0, 0, 0, 2]}},
+            )
+        )
+    with pytest.raises(CartesioError, match="unknown task 'Hnd'"):
+        client.call(Command("abort", "Hnd"))
+    with pytest.raises(CartesioError, match="unknown task command 'fly'"):
+        client.call(Command("fly", "Hand"))
+    ticks = runner.loop.ticks
+    runner.wait_for_tick(ticks + 20, 2.0)
+    assert runner.running and np.allclose(
+        hand.get_pose_reference()[0].homogeneous, before.homogeneous
+    )
+
+
+def test_commands_from_many_threads_are_all_applied_in_the_loop_thread(
+    runner: RealtimeRunner,
+) -> None:
+    seen: list[str] = []
+    runner.loop.command_listeners.append(
+        lambda t, c, e: seen.append(threading.current_thread().name)
+    )
+    client = CartesianClient(LocalTransport(runner))
+
+    def send() -> None:
+        for _ in range(10):
+            client.call(Command("set_lambda", "Hand", {"value": 0.2}))
+
+    threads = [threading.Thread(target=send) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(seen) == 40 and set(seen) == {"cartesio-control"}
+
+
+def test_command_json_round_trip() -> None:
+    command = Command(
+        "set_waypoints",
+        "Hand",
+        {"waypoints": [[1.0, {"position": [0, 0, 1], "quaternion": [0, 0, 0, 1]}]]},
+        "ros",
+    )
+    assert Command.from_json(command.to_json()) == command
