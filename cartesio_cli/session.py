@@ -81,7 +81,7 @@ class Session:
         dt = 1.0 / rate
         controller = IkController(model, problem, dt)
         schedule = TargetSchedule(controller, problem.targets) if problem.targets else None
-        robot_backend = make_backend(backend, model, feedback)
+        robot_backend = make_backend(backend, model, feedback, problem.scene)
         loop = ControlLoop(model, controller, robot_backend, dt, schedule, feedback=feedback)
         controller.driver = loop.tick  # offline: waiting advances control time
         return cls(problem, model, robot_backend, loop)
@@ -165,14 +165,29 @@ class Session:
         self._closers.append(viewer.close)
 
 
-def make_backend(name: str, robot: RobotModel, feedback: bool = False) -> Backend:
-    """A backend by name: ``kinematic`` or ``mujoco``."""
+def make_backend(
+    name: str,
+    robot: RobotModel,
+    feedback: bool = False,
+    scene: list[dict[str, Any]] | None = None,
+) -> Backend:
+    """A backend by name: ``kinematic`` or ``mujoco``.
+
+    MuJoCo scene objects are the robot file's ``scene:`` followed by the stack's.
+    """
     if name == "kinematic":
         return KinematicBackend(robot.q_home, robot.nv)
     if name == "mujoco":
         try:
             from cartesio_cli.backends.mujoco import MujocoBackend
+            from cartesio_cli.backends.mujoco_scene import scene_objects_from_list
         except ImportError as exc:
             raise CartesioError(f"the MuJoCo backend is not available: {exc}") from None
-        return MujocoBackend(robot, feedback=feedback)
+        try:
+            objects = scene_objects_from_list(list(robot.config.scene) + list(scene or []))
+            return MujocoBackend(robot, objects=objects, feedback=feedback)
+        except ValueError as exc:
+            raise CartesioError(
+                f"MuJoCo scene: {exc}", file=robot.config.source, key="mujoco/scene"
+            ) from None
     raise CartesioError(f"unknown backend '{name}' (available: kinematic, mujoco)")

@@ -72,7 +72,8 @@ class ControlLoop:
         self.feedback = feedback
         self.time = 0.0
         self.ticks = 0
-        self.q = backend.read().q.copy()
+        self.q = backend.read().q.copy()  # the state the model is updated with
+        self.q_cmd = self.q.copy()  # the last joint position reference sent
         self.v = np.zeros(robot.nv)
         self.stats = RunStats()
         self.commands = CommandQueue()
@@ -92,14 +93,24 @@ class ControlLoop:
             self.schedule.update(self.time)
         result = self.controller.update(self.time, self.dt)
         self.v = result.x
-        self.q = self.robot.integrate(self.q, self.v, self.dt)
-        self.backend.write(self.q, self.v)
+        if self.feedback:
+            # Closed loop: kinematics from the measured state, but the position reference
+            # integrates the previous reference (a servo fed q_meas + v·dt would barely move).
+            self.q_cmd = self.robot.integrate(self.q_cmd, self.v, self.dt)
+            r = self.robot
+            self.q_cmd[r.limited_q] = np.clip(
+                self.q_cmd[r.limited_q], r.q_lower[r.limited_v], r.q_upper[r.limited_v]
+            )
+        else:
+            self.q_cmd = self.robot.integrate(self.q, self.v, self.dt)
+            self.q = self.q_cmd
+        self.backend.write(self.q_cmd, self.v)
         elapsed = _time.perf_counter() - start
         self.last_compute_time = elapsed
         self.backend.step(self.dt)
         self.time += self.dt
         self.ticks += 1
-        pos, vel = self.robot.limit_violation(self.q, self.v)
+        pos, vel = self.robot.limit_violation(self.q_cmd, self.v)
         self.stats.position_violations += pos
         self.stats.velocity_violations += vel
         self.stats.record(result, elapsed)

@@ -42,7 +42,9 @@ KNOWN_FOREIGN_KEYS = {
     "is_body_jacobian", "use_local_subspace", "stiffness", "damping", "force_dead_zone",
     "inertia", "filter_damping", "use_inertia", "lambda2",
 }  # fmt: skip
-TOP_LEVEL_KEYS = {"stack", "constraints", "regularization", "solver_options", "robot", "targets"}
+TOP_LEVEL_KEYS = {
+    "stack", "constraints", "regularization", "solver_options", "robot", "targets", "scene",
+}  # fmt: skip
 SUPPORTED_BACK_ENDS = ("piqp", "daqp")
 SUPPORTED_FRONT_ENDS = ("ihqp",)
 
@@ -174,6 +176,9 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
                 "targets",
                 suggestions=close_matches(str(label), list(specs)),
             )
+    scene = data.get("scene", []) or []
+    if not isinstance(scene, list) or not all(isinstance(o, dict) for o in scene):
+        raise fail("expected a list of objects (mappings with name, type, size, ...)", "scene")
     for key in data:
         if key not in TOP_LEVEL_KEYS and key not in specs and not _looks_like_task(data[key]):
             warnings.append(f"{path}: top-level key '{key}' is not used")
@@ -184,6 +189,7 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
         solver_options=options,
         robot=(path.parent / robot if path else Path(robot)) if robot else None,
         targets={str(k): dict(v) for k, v in targets.items()},
+        scene=[dict(o) for o in scene],
         source=path,
         warnings=warnings,
     )

@@ -133,6 +133,7 @@ class Problem:
     solver_options: SolverOptions = field(default_factory=SolverOptions)
     robot: Path | None = None
     targets: dict[str, dict[str, Any]] = field(default_factory=dict)
+    scene: list[dict[str, Any]] = field(default_factory=list)
     source: Path | None = None
     warnings: list[str] = field(default_factory=list)
 
