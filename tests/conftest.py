@@ -14,6 +14,17 @@ from cartesio_cli.stack import problem_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# Panda: the hand at top priority, a posture below, joint and velocity limits.
+PANDA_HAND_STACK: dict[str, Any] = {
+    "robot": str(ROOT / "robots" / "panda.yaml"),
+    "stack": [["Hand"], ["Postural"]],
+    "constraints": ["JointLimits", "VelocityLimits"],
+    "Hand": {"type": "Cartesian", "distal_link": "panda_hand_tcp", "lambda": 0.2},
+    "Postural": {"type": "Postural", "lambda": 0.01},
+    "JointLimits": {"type": "JointLimits"},
+    "VelocityLimits": {"type": "VelocityLimits"},
+}
+
 
 def robot(name: str) -> RobotModel:
     """A fresh model of a shipped robot (robots/<name>.yaml)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import ROOT
+from conftest import PANDA_HAND_STACK, ROOT
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.handles import CartesianHandle, ComHandle, PosturalHandle
@@ -13,15 +13,7 @@ from cartesio_cli.session import Session
 from cartesio_cli.stack import load_problem, problem_from_dict
 
 DT = 1e-3
-PANDA = {
-    "robot": str(ROOT / "robots" / "panda.yaml"),
-    "stack": [["Hand"], ["Postural"]],
-    "constraints": ["JointLimits", "VelocityLimits"],
-    "Hand": {"type": "Cartesian", "distal_link": "panda_hand_tcp", "lambda": 0.2},
-    "Postural": {"type": "Postural", "lambda": 0.01},
-    "JointLimits": {"type": "JointLimits"},
-    "VelocityLimits": {"type": "VelocityLimits"},
-}
+PANDA = PANDA_HAND_STACK
 
 
 def panda() -> tuple[Session, CartesianHandle]:

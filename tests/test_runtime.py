@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import ROOT
+from conftest import PANDA_HAND_STACK
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.runtime.client import CartesianClient, LocalTransport
@@ -16,15 +16,7 @@ from cartesio_cli.runtime.runner import RealtimeRunner
 from cartesio_cli.session import Session
 from cartesio_cli.stack import problem_from_dict
 
-PANDA = {
-    "robot": str(ROOT / "robots" / "panda.yaml"),
-    "stack": [["Hand"], ["Postural"]],
-    "constraints": ["JointLimits", "VelocityLimits"],
-    "Hand": {"type": "Cartesian", "distal_link": "panda_hand_tcp", "lambda": 0.2},
-    "Postural": {"type": "Postural", "lambda": 0.01},
-    "JointLimits": {"type": "JointLimits"},
-    "VelocityLimits": {"type": "VelocityLimits"},
-}
+PANDA = PANDA_HAND_STACK
 
 
 @pytest.fixture

@@ -5,20 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import ROOT
+from conftest import PANDA_HAND_STACK
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.session import Session
 from cartesio_cli.stack import problem_from_dict
 
 PANDA = {
-    "robot": str(ROOT / "robots" / "panda.yaml"),
-    "stack": [["Hand"], ["Postural"]],
-    "constraints": ["JointLimits", "VelocityLimits"],
+    **PANDA_HAND_STACK,
     "Hand": {"type": "Cartesian", "distal_link": "panda_hand_tcp", "lambda": 0.1},
-    "Postural": {"type": "Postural", "lambda": 0.01},
-    "JointLimits": {"type": "JointLimits"},
-    "VelocityLimits": {"type": "VelocityLimits"},
     "scene": [{"name": "cube", "type": "box", "size": [0.05, 0.05, 0.05], "mass": 0.2,
                "pose": [0.5, 0.3, 0.025, 1, 0, 0, 0]}],
 }  # fmt: skip
