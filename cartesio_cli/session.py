@@ -14,6 +14,7 @@ from cartesio_cli.backends.base import Backend
 from cartesio_cli.backends.kinematic import KinematicBackend
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.feedback.base import build_modules
 from cartesio_cli.interface.targets import TargetSchedule
 from cartesio_cli.robot.config import RobotConfig
 from cartesio_cli.robot.model import RobotModel
@@ -83,6 +84,7 @@ class Session:
         schedule = TargetSchedule(controller, problem.targets) if problem.targets else None
         robot_backend = make_backend(backend, model, feedback, problem.scene)
         loop = ControlLoop(model, controller, robot_backend, dt, schedule, feedback=feedback)
+        loop.modules = build_modules(problem.feedback, controller, problem.source)
         controller.driver = loop.tick  # offline: waiting advances control time
         return cls(problem, model, robot_backend, loop)
 

@@ -43,7 +43,7 @@ TASK_METHODS = {
     "set_position_reference": ("position",),
     "set_reference_posture": ("posture",),
 }
-GLOBAL_METHODS = {"reset": (), "load_controller": ("name",)}
+GLOBAL_METHODS = {"reset": (), "load_controller": ("name",), "set_module": ("name", "enabled")}
 
 
 def pose_to_dict(pose: pin.SE3) -> dict[str, list[float]]:
@@ -91,6 +91,8 @@ class Command:
             if self.method == "reset":
                 loop.robot.update(loop.q)
                 return loop.controller.reset()
+            if self.method == "set_module":
+                return loop.module(str(self.args["name"])).set_enabled(bool(self.args["enabled"]))
             return loop.load_controller(str(self.args["name"])).name
         handle: Any = loop.controller.get_task(self.task)
         if not hasattr(handle, self.method):

@@ -10,7 +10,8 @@ import numpy as np
 
 from cartesio_cli.backends.base import Backend
 from cartesio_cli.controllers.registry import controller_class
-from cartesio_cli.errors import CartesioError
+from cartesio_cli.errors import CartesioError, unknown_name_error
+from cartesio_cli.feedback.base import FeedbackModule
 from cartesio_cli.interface.base import CartesianInterface
 from cartesio_cli.interface.targets import TargetSchedule
 from cartesio_cli.robot.model import RobotModel
@@ -80,15 +81,19 @@ class ControlLoop:
         # Called with (time, command, error message or None) for every applied command.
         self.command_listeners: list[Callable[[float, Command, str | None], None]] = []
         self.last_compute_time = 0.0
+        self.modules: list[FeedbackModule] = []  # run between reading the robot and solving
 
     def tick(self) -> HqpResult:
         """One control period: apply queued commands, then read, solve, command."""
         start = _time.perf_counter()
         self._apply_commands()
-        if self.feedback:
-            state = self.backend.read()
+        state = self.backend.read() if (self.feedback or self.modules) else None
+        if self.feedback and state is not None:
             self.q = state.q.copy()
         self.robot.update(self.q)
+        if state is not None:
+            for module in self.modules:
+                module.update(self.controller, state, self.dt)
         if self.schedule is not None:
             self.schedule.update(self.time)
         result = self.controller.update(self.time, self.dt)
@@ -130,6 +135,13 @@ class ControlLoop:
                 future.set_exception(CartesioError(error, task=command.task))
             for listener in self.command_listeners:
                 listener(self.time, command, error)
+
+    def module(self, name: str) -> FeedbackModule:
+        """A feedback module by name."""
+        for module in self.modules:
+            if module.name == name:
+                return module
+        raise unknown_name_error("feedback module", name, [m.name for m in self.modules])
 
     def load_controller(self, name: str, problem: Problem | None = None) -> CartesianInterface:
         """Replace the running controller by the implementation registered as ``name``.

@@ -44,6 +44,7 @@ KNOWN_FOREIGN_KEYS = {
 }  # fmt: skip
 TOP_LEVEL_KEYS = {
     "stack", "constraints", "regularization", "solver_options", "robot", "targets", "scene",
+    "feedback",
 }  # fmt: skip
 SUPPORTED_BACK_ENDS = ("piqp", "daqp")
 SUPPORTED_FRONT_ENDS = ("ihqp",)
@@ -179,6 +180,9 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
     scene = data.get("scene", []) or []
     if not isinstance(scene, list) or not all(isinstance(o, dict) for o in scene):
         raise fail("expected a list of objects (mappings with name, type, size, ...)", "scene")
+    feedback = data.get("feedback", []) or []
+    if not isinstance(feedback, list) or not all(isinstance(m, dict) for m in feedback):
+        raise fail("expected a list of modules (mappings with a 'type')", "feedback")
     for key in data:
         if key not in TOP_LEVEL_KEYS and key not in specs and not _looks_like_task(data[key]):
             warnings.append(f"{path}: top-level key '{key}' is not used")
@@ -190,6 +194,7 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
         robot=(path.parent / robot if path else Path(robot)) if robot else None,
         targets={str(k): dict(v) for k, v in targets.items()},
         scene=[dict(o) for o in scene],
+        feedback=[dict(m) for m in feedback],
         source=path,
         warnings=warnings,
     )

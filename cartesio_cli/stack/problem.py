@@ -134,6 +134,7 @@ class Problem:
     robot: Path | None = None
     targets: dict[str, dict[str, Any]] = field(default_factory=dict)
     scene: list[dict[str, Any]] = field(default_factory=list)
+    feedback: list[dict[str, Any]] = field(default_factory=list)
     source: Path | None = None
     warnings: list[str] = field(default_factory=list)
 

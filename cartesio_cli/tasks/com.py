@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.tasks.base import Task
@@ -17,6 +19,8 @@ class ComTask(Task):
         super().__init__(spec, robot)
         self.reference = robot.com()
         self.velocity_reference = self.v_ff  # the feed-forward, written by the interface
+        # Added to the reference by feedback modules (e.g. a stabilizer); not commanded.
+        self.reference_offset = np.zeros(3)
 
     def reset_reference(self) -> None:
         self.reference = self.robot.com()
@@ -24,4 +28,4 @@ class ComTask(Task):
 
     def compute(self) -> None:
         self.J[:] = self.robot.com_jacobian()
-        self.e[:] = self.reference - self.robot.com()
+        self.e[:] = self.reference + self.reference_offset - self.robot.com()
