@@ -14,6 +14,7 @@ from rich.tree import Tree
 
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.record.cli import register as register_record_commands
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.loop import RunStats
 from cartesio_cli.session import RobotSource, Session
@@ -30,6 +31,7 @@ app = typer.Typer(
 )
 console = Console()
 err_console = Console(stderr=True)
+register_record_commands(app)  # replay, diff, plot, info, recover
 
 RobotOpt = Annotated[Path | None, typer.Option("--robot", help="Robot file (robots/<name>.yaml).")]
 UrdfOpt = Annotated[
@@ -43,6 +45,11 @@ FloatingOpt = Annotated[
 HomeOpt = Annotated[
     str | None, typer.Option("--home", help="With --srdf: group_state used as home posture.")
 ]
+RecordOpt = Annotated[
+    Path | None, typer.Option("--record", help="Bag folder (default bags/<stack>-<time>).")
+]
+NoRecordOpt = Annotated[bool, typer.Option("--no-record", help="Do not record the run.")]
+BagStorageOpt = Annotated[str, typer.Option("--bag-storage", help="mcap or sqlite3.")]
 
 
 def _source(
@@ -206,13 +213,16 @@ def run(
     snapshot: Annotated[
         Path | None, typer.Option("--snapshot", help="Save a PNG of the final state (MuJoCo).")
     ] = None,
+    record: RecordOpt = None,
+    no_record: NoRecordOpt = False,
+    bag_storage: BagStorageOpt = "mcap",
     robot: RobotOpt = None,
     urdf: UrdfOpt = None,
     srdf: SrdfOpt = None,
     floating_base: FloatingOpt = False,
     home: HomeOpt = None,
 ) -> None:
-    """Run the stack's controller on a backend and print a summary."""
+    """Run the stack's controller on a backend, record it, and print a summary."""
     if duration <= 0:
         raise CartesioError(f"--duration must be positive, got {duration}")
     session = Session.build(
@@ -226,6 +236,12 @@ def run(
         session.open_viewer()
     if video is not None:
         session.record_video(video)
+    bag = None
+    if not no_record:
+        from cartesio_cli.record import attach_recorder, default_bag_path
+
+        bag = record or default_bag_path(stack)
+        attach_recorder(session, bag, storage=bag_storage)
     with console.status(f"running {duration:g} s on the {backend} backend..."):
         stats = session.run(duration)
     _summary(session, stats, duration, rate)
@@ -236,6 +252,8 @@ def run(
         console.print(f"snapshot: {snapshot}")
     if video is not None:
         console.print(f"video: {video}")
+    if bag is not None:
+        console.print(f"recording: {bag}  (cartesio info {bag})")
 
 
 def main() -> None:

@@ -85,8 +85,9 @@ class Session:
         robot_backend = make_backend(backend, model, feedback, problem.scene)
         loop = ControlLoop(model, controller, robot_backend, dt, schedule, feedback=feedback)
         loop.modules = build_modules(problem.feedback, controller, problem.source)
-        controller.driver = loop.tick  # offline: waiting advances control time
-        return cls(problem, model, robot_backend, loop)
+        session = cls(problem, model, robot_backend, loop)
+        controller.driver = session.step  # offline: waiting advances control time
+        return session
 
     @property
     def controller(self) -> IkController:
@@ -94,17 +95,25 @@ class Session:
         return self.loop.controller  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ running
+    def step(self) -> None:
+        """One tick, then the observers (recorder, video, pacing)."""
+        self.loop.tick()
+        for observer in self.observers:
+            observer(self.loop)
+
     def run(self, duration: float) -> RunStats:
         """Run the loop for ``duration`` seconds, calling the observers after every tick."""
-
-        def observe(loop: ControlLoop) -> None:
-            for observer in self.observers:
-                observer(loop)
-
         try:
-            return self.loop.run(duration, observe if self.observers else None)
+            for _ in range(int(round(duration / self.loop.dt))):
+                self.step()
+            self.robot.update(self.loop.q)
+            return self.loop.stats
         finally:
             self.close()
+
+    def add_closer(self, closer: Callable[[], Any]) -> None:
+        """Call ``closer()`` when the session closes (after :meth:`run`, or on :meth:`close`)."""
+        self._closers.append(closer)
 
     def close(self) -> None:
         """Finish videos and close viewers (safe to call twice)."""

@@ -44,7 +44,7 @@ def test_check_and_run_every_shipped_stack(name: str) -> None:
     checked = cartesio("check", f"stacks/{name}.yaml")
     assert checked.returncode == 0, checked.stderr
     assert "level 0" in checked.stdout and "stack is valid" in checked.stdout
-    done = cartesio("run", f"stacks/{name}.yaml", "--duration", "0.5")
+    done = cartesio("run", f"stacks/{name}.yaml", "--duration", "0.5", "--no-record")
     assert done.returncode == 0, done.stderr
     assert "every tick solved" in done.stdout
     assert re.search(r"500 │ +\d+ µs", done.stdout), done.stdout
@@ -55,12 +55,14 @@ def test_run_a_bare_urdf_and_srdf(tmp_path: Path) -> None:
     stack = tmp_path / "talos.yaml"
     stack.write_text(TALOS_STACK)
     done = cartesio(
-        "run", str(stack), "--duration", "0.6",
+        "run", str(stack), "--duration", "0.6", "--record", str(tmp_path / "bag"),
         "--urdf", f"{TALOS}/robots/talos_reduced.urdf", "--srdf", f"{TALOS}/srdf/talos.srdf",
         "--floating-base", "--home", "half_sitting",
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "floating base" in done.stdout and "every tick solved" in done.stdout
+    info = cartesio("info", str(tmp_path / "bag"))  # recorded by default, readable
+    assert info.returncode == 0 and "/joint_states" in info.stdout, info.stderr
     row = next(line for line in done.stdout.splitlines() if "LeftHand" in line and "mm" in line)
     assert float(row.split("│")[4].split()[0]) < 1.0  # reached within a millimetre
 

@@ -20,6 +20,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -199,6 +200,8 @@ class MujocoBackend:
         if gravity_feedforward is None:  # default: the robot file's `gravity_feedforward`
             gravity_feedforward = list(self.options.gravity_feedforward) or False
         self._ff_dofs = self._feedforward_dofs(gravity_feedforward)
+        self._track_contacts = False
+        self._contacts: dict[tuple[str, str], np.ndarray] | None = None
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -290,6 +293,8 @@ class MujocoBackend:
         self.data.qpos[:] = self.qpos_home
         self.data.ctrl[:] = self.ctrl_home
         mujoco.mj_forward(self.model, self.data)
+        if self._track_contacts:
+            self._contacts = self._sum_contacts(self.data)
 
     def read(self) -> RobotState:
         """Measured q, v (Pinocchio layout) and every sensor by name."""
@@ -324,10 +329,14 @@ class MujocoBackend:
                 self._apply_feedforward()
                 mujoco.mj_step(model, data)
             mujoco.mj_forward(model, data)
+            if self._track_contacts:
+                self._contacts = self._sum_contacts(data)
             return
         for _ in range(steps):
             self._apply_feedforward()
             mujoco.mj_step2(model, data)
+            if self._track_contacts:
+                self._contacts = self._sum_contacts(data)
             mujoco.mj_step1(model, data)
 
     def _apply_feedforward(self) -> None:
@@ -392,8 +401,21 @@ class MujocoBackend:
         ``force`` (world frame, N) is what ``body1`` exerts on ``body2``; the floor and fixed
         objects belong to ``world``. A robot standing on the floor has entries
         ``("world", <foot>)`` with positive z.
+
+        Constraint forces only match the contact list at the end of ``mj_step2`` (the next
+        ``mj_step1`` rebuilds the contacts, not their forces), so from the first call on they
+        are summed there, every step; the first call itself uses a scratch copy of the data.
         """
-        m, d = self.model, self.data
+        if self._contacts is None:
+            self._track_contacts = True
+            scratch = mujoco.MjData(self.model)
+            mujoco.mj_copyData(scratch, self.model, self.data)
+            mujoco.mj_forward(self.model, scratch)
+            return self._sum_contacts(scratch)
+        return {pair: force.copy() for pair, force in self._contacts.items()}
+
+    def _sum_contacts(self, d: Any) -> dict[tuple[str, str], np.ndarray]:
+        m = self.model
         totals: dict[tuple[str, str], np.ndarray] = {}
         wrench = np.zeros(6)
         for i in range(d.ncon):

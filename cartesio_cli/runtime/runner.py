@@ -13,6 +13,7 @@ import queue
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any
@@ -94,6 +95,7 @@ class RealtimeRunner:
         self.dropped = 0
         self.error: BaseException | None = None
         self._subscribers: list[queue.Queue[Snapshot]] = []
+        self._sinks: list[Callable[[Snapshot], None]] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._published = threading.Condition()
@@ -131,6 +133,10 @@ class RealtimeRunner:
         q: queue.Queue[Snapshot] = queue.Queue(maxsize)
         self._subscribers.append(q)
         return q
+
+    def add_sink(self, sink: Callable[[Snapshot], None]) -> None:
+        """Call ``sink(snapshot)`` on the loop thread after each publish (must not block)."""
+        self._sinks.append(sink)
 
     def unsubscribe(self, q: queue.Queue[Snapshot]) -> None:
         """Stop delivering to ``q``."""
@@ -178,3 +184,5 @@ class RealtimeRunner:
                 q.put_nowait(snapshot)
             except queue.Full:
                 self.dropped += 1
+        for sink in self._sinks:
+            sink(snapshot)

@@ -1,0 +1,197 @@
+"""The recording commands of the ``cartesio`` CLI: replay, diff, plot, info (and recover).
+
+Register them at the top level with :func:`register` (``cartesio replay BAG``), or mount
+:data:`record_app` as a group (``cartesio record replay BAG``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from cartesio_cli.errors import CartesioError
+
+console = Console()
+
+BagArg = Annotated[Path, typer.Argument(help="A recording (rosbag2 folder).")]
+TolOpt = Annotated[float, typer.Option("--tol", help="Absolute tolerance of every number.")]
+TopicTolOpt = Annotated[
+    list[str] | None,
+    typer.Option("--topic-tol", help="PATTERN=TOL for matching topics, e.g. '/sim/*=1e-6'."),
+]
+IgnoreOpt = Annotated[
+    list[str] | None,
+    typer.Option("--ignore", help="Topic pattern to leave out (repeatable)."),
+]
+
+
+def _topic_tolerances(items: list[str] | None) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items or []:
+        pattern, _, value = item.rpartition("=")
+        try:
+            out[pattern] = float(value)
+        except ValueError:
+            raise CartesioError(f"--topic-tol expects PATTERN=NUMBER, got {item!r}") from None
+        if not pattern:
+            raise CartesioError(f"--topic-tol expects PATTERN=NUMBER, got {item!r}")
+    return out
+
+
+def _print_report(report: object) -> None:
+    from cartesio_cli.record.diff import DiffReport
+
+    assert isinstance(report, DiffReport)
+    table = Table(title=f"diff {report.a} → {report.b}")
+    for column in ("topic", "messages", "max |Δ|", "at field", "first beyond tol", "status"):
+        table.add_column(column, justify="right" if column in ("messages", "max |Δ|") else "left")
+    for t in report.topics:
+        counts = f"{t.count_a}" if t.count_a == t.count_b else f"{t.count_a} / {t.count_b}"
+        first = (
+            f"t={t.first_time:.3f} s {t.first_field}: {t.first_a} → {t.first_b}"
+            if t.first_time is not None
+            else ""
+        )
+        if t.missing_a or t.missing_b:
+            first += f" ({t.missing_b} only in A, {t.missing_a} only in B)"
+        status = "[green]ok[/]" if t.ok else f"[red]beyond {t.tolerance:g}[/]"
+        table.add_row(t.topic, counts, f"{t.max_abs:.3g}", t.max_field, first, status)
+    console.print(table)
+    for name in report.only_in_a:
+        console.print(f"[red]only in A:[/] {name}")
+    for name in report.only_in_b:
+        console.print(f"[red]only in B:[/] {name}")
+    if report.metadata_changes:
+        console.print(f"[yellow]the runs differ in:[/] {', '.join(report.metadata_changes)}")
+    if report.ok:
+        console.print("[green]the recordings agree within tolerance[/]")
+    else:
+        earliest = report.failures[0]
+        when = f" from t={earliest.first_time:.3f} s" if earliest.first_time is not None else ""
+        console.print(
+            f"[red]{len(report.failures)} topic(s) differ; first: {earliest.topic}{when}"
+            f" ({earliest.first_field})[/]"
+        )
+
+
+def diff(
+    a: Annotated[Path, typer.Argument(help="Reference recording.")],
+    b: Annotated[Path, typer.Argument(help="Recording to compare.")],
+    tol: TolOpt = 1e-9,
+    topic_tol: TopicTolOpt = None,
+    ignore: IgnoreOpt = None,
+    topic: Annotated[
+        list[str] | None, typer.Option("--topic", help="Only topics matching (repeatable).")
+    ] = None,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Also write the report as JSON.")
+    ] = None,
+) -> None:
+    """Compare two recordings topic by topic; exit 1 if they differ beyond tolerance."""
+    from cartesio_cli.record.diff import DEFAULT_IGNORE, diff_bags, report_json
+
+    report = diff_bags(
+        a,
+        b,
+        tol=tol,
+        topic_tol=_topic_tolerances(topic_tol),
+        only=topic or (),
+        ignore=(*DEFAULT_IGNORE, *(ignore or ())),
+    )
+    _print_report(report)
+    if json_out is not None:
+        json_out.write_text(report_json(report))
+    if not report.ok:
+        raise typer.Exit(1)
+
+
+def replay(
+    bag: BagArg,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="New bag (default: BAG-replay).")
+    ] = None,
+    stack: Annotated[
+        Path | None, typer.Option("--stack", help="Replay against another stack file.")
+    ] = None,
+    backend: Annotated[
+        str | None, typer.Option(help="Override the recorded backend (kinematic, mujoco).")
+    ] = None,
+    check: Annotated[
+        bool, typer.Option("--diff/--no-diff", help="Diff the replay against the recording.")
+    ] = True,
+    tol: TolOpt = 1e-9,
+    topic_tol: TopicTolOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite --out if it exists.")] = False,
+) -> None:
+    """Re-run a recording's commands on a fresh controller built from its metadata."""
+    import shutil
+
+    from cartesio_cli.record.diff import diff_bags
+    from cartesio_cli.record.replay import replay as run_replay
+
+    target = out or bag.with_name(bag.name + "-replay")
+    if target.exists():
+        if not force:
+            raise CartesioError("the replay's output exists (use --force or --out)", file=target)
+        shutil.rmtree(target)
+    with console.status(f"replaying {bag}..."):
+        result = run_replay(bag, target, stack=stack, backend=backend)
+    console.print(f"replayed {result.ticks} ticks, {result.commands} commands → {result.path}")
+    if check:
+        report = diff_bags(bag, target, tol=tol, topic_tol=_topic_tolerances(topic_tol))
+        _print_report(report)
+        if not report.ok:
+            raise typer.Exit(1)
+
+
+def plot(
+    bag: BagArg,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Folder for the PNGs (default BAG/plots).")
+    ] = None,
+) -> None:
+    """Write PNGs: task errors, references vs actual, joints vs limits, loop timing."""
+    from cartesio_cli.record.plot import plot_bag
+
+    with console.status(f"plotting {bag}..."):
+        written = plot_bag(bag, out)
+    for path in written:
+        console.print(f"wrote {path}")
+
+
+def info(bag: BagArg) -> None:
+    """Print a recording's topics, message counts, rates, duration and run settings."""
+    from cartesio_cli.record.info import bag_info, render
+
+    console.print(render(bag_info(bag)))
+
+
+def recover(bag: BagArg) -> None:
+    """Make a bag whose writer was killed readable again (keeps every complete chunk)."""
+    from cartesio_cli.record.bag import is_finished
+    from cartesio_cli.record.bag import recover as run_recover
+
+    if is_finished(bag):
+        console.print(f"{bag} was closed properly: nothing to recover")
+        return
+    result = run_recover(bag)
+    console.print(f"recovered {result.messages} messages up to t={result.end_time:.3f} s")
+
+
+record_app = typer.Typer(help="Recordings: replay, diff, plot, info.", no_args_is_help=True)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``replay``, ``diff``, ``plot``, ``info`` and ``recover`` to ``app``."""
+    app.command("replay")(replay)
+    app.command("diff")(diff)
+    app.command("plot")(plot)
+    app.command("info")(info)
+    app.command("recover")(recover)
+
+
+register(record_app)

@@ -1,0 +1,264 @@
+"""Row layout: one recorded tick as a flat row of float64, cheap to fill on the control side.
+
+The control side never serializes messages: :class:`RowEncoder` copies a
+:class:`~cartesio_cli.runtime.snapshot.Snapshot` (and, on MuJoCo, the simulation's ground
+truth) into a preallocated row with a few NumPy assignments. Strings (base links, modes,
+solver status, contact bodies) travel as codes of a :class:`StringTable`; new strings go to
+the writer as events before the first row that uses them. The :class:`Layout` (plain data,
+JSON-friendly) tells the writer process where each field sits and how to name the topics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from cartesio_cli.runtime.snapshot import Snapshot
+
+#: Contact pairs per row on MuJoCo (more are dropped from the row, and counted).
+MAX_CONTACT_PAIRS = 24
+
+
+@dataclass
+class TaskLayout:
+    """Where one task's fields sit in the row."""
+
+    name: str
+    kind: str
+    distal_link: str
+    rows: int
+    has_pose: bool
+    # active, gain, mode, state, base; weight[rows]; error[rows]; ref 7, pose 7, twist 6
+    offset: int
+
+    @property
+    def size(self) -> int:
+        """Number of floats."""
+        return 5 + 2 * self.rows + (20 if self.has_pose else 0)
+
+
+@dataclass
+class JointLayout:
+    """How a named joint's position and velocity come out of q and v."""
+
+    name: str
+    q: int
+    v: int
+    continuous: bool  # (cos, sin) pair in q
+
+
+@dataclass
+class Layout:
+    """A row's fields, and what the writer needs to name and fill its topics."""
+
+    nq: int
+    nv: int
+    dt: float
+    joints: list[JointLayout]
+    tasks: list[TaskLayout]
+    frames: list[str]  # link poses in the world (for /tf)
+    base_frame: str | None  # floating base link: world -> base from q[0:7]
+    objects: list[str] = field(default_factory=list)  # MuJoCo scene objects
+    sim: bool = False  # measured state and contacts from MuJoCo
+    width: int = 0
+    version: int = 0
+
+    # Fixed head: tick, time, compute, wall, controller code, solver-status code.
+    HEAD = 6
+
+    def __post_init__(self) -> None:
+        if self.width == 0:
+            self.width = self._compute_width()
+
+    @property
+    def q_offset(self) -> int:
+        """Start of q (then v, then com)."""
+        return self.HEAD
+
+    @property
+    def frames_offset(self) -> int:
+        """Start of the frame poses (7 each: position, quaternion xyzw)."""
+        end = self.tasks[-1].offset + self.tasks[-1].size if self.tasks else self._tasks_offset
+        return end
+
+    @property
+    def _tasks_offset(self) -> int:
+        return self.HEAD + self.nq + self.nv + 3
+
+    @property
+    def sim_offset(self) -> int:
+        """Start of the simulation block: q, v, objects (7 each), contacts."""
+        return self.frames_offset + 7 * len(self.frames)
+
+    @property
+    def contacts_offset(self) -> int:
+        """Start of the contacts: count, then per pair body1, body2 codes and force (3)."""
+        return self.sim_offset + self.nq + self.nv + 7 * len(self.objects)
+
+    def _compute_width(self) -> int:
+        offset = self._tasks_offset
+        for task in self.tasks:
+            task.offset = offset
+            offset += task.size
+        width = self.frames_offset + 7 * len(self.frames)
+        if self.sim:
+            width = self.contacts_offset + 1 + 5 * MAX_CONTACT_PAIRS
+        return width
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for the writer process."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Layout:
+        """Inverse of :meth:`to_dict`."""
+        data = dict(data)
+        data["joints"] = [JointLayout(**j) for j in data["joints"]]
+        data["tasks"] = [TaskLayout(**t) for t in data["tasks"]]
+        return cls(**data)
+
+
+class StringTable:
+    """Codes for strings; ``on_new(code, text)`` is called the first time a string is seen."""
+
+    def __init__(self, on_new: Callable[[int, str], None]) -> None:
+        self.codes: dict[str, int] = {}
+        self._on_new = on_new
+
+    def code(self, text: str) -> int:
+        """The code of ``text`` (assigned on first use)."""
+        code = self.codes.get(text)
+        if code is None:
+            code = len(self.codes)
+            self.codes[text] = code
+            self._on_new(code, text)
+        return code
+
+
+def layout_for(loop: Any, snapshot: Snapshot, sim: Any | None = None, version: int = 0) -> Layout:
+    """The layout matching a snapshot of ``loop`` (and a MuJoCo backend ``sim``)."""
+    robot = loop.robot
+    model = robot.model
+    joints = []
+    for name in snapshot.joint_names:
+        if not model.existJointName(name):
+            continue
+        joint = model.joints[model.getJointId(name)]
+        if joint.nv != 1:
+            continue
+        joints.append(JointLayout(name, int(joint.idx_q), int(joint.idx_v), joint.nq == 2))
+    tasks = [
+        TaskLayout(
+            name=t.name,
+            kind=t.kind,
+            distal_link=t.distal_link,
+            rows=int(t.error.size),
+            has_pose=t.pose is not None and t.reference is not None,
+            offset=0,
+        )
+        for t in snapshot.tasks.values()
+    ]
+    base = None
+    if robot.floating_base:
+        frame = next(f for f in model.frames if f.parentJoint == 1 and f.name != "root_joint")
+        base = str(frame.name)
+    objects = list(sim.object_poses()) if sim is not None else []
+    return Layout(
+        nq=int(robot.nq),
+        nv=int(robot.nv),
+        dt=float(loop.dt),
+        joints=joints,
+        tasks=tasks,
+        frames=list(snapshot.frames),
+        base_frame=base,
+        objects=objects,
+        sim=sim is not None,
+        version=version,
+    )
+
+
+class RowEncoder:
+    """Fills rows of a :class:`Layout` from snapshots (runs on the control side)."""
+
+    def __init__(self, layout: Layout, strings: StringTable, sim: Any | None = None) -> None:
+        self.layout = layout
+        self.strings = strings
+        self.sim = sim
+        self.truncated_contacts = 0
+        self._tasks = [(t.offset, t.rows, t.has_pose) for t in layout.tasks]
+        self._names = [t.name for t in layout.tasks]
+        self._frames = list(layout.frames)
+
+    def matches(self, snapshot: Snapshot) -> bool:
+        """Whether the snapshot still has this layout's tasks and sizes."""
+        lay = self.layout
+        if snapshot.q.size != lay.nq or list(snapshot.tasks) != self._names:
+            return False
+        return all(
+            t.error.size == rows and ((t.pose is not None) == has_pose)
+            for t, (_, rows, has_pose) in zip(snapshot.tasks.values(), self._tasks, strict=True)
+        )
+
+    def encode(self, snapshot: Snapshot, wall: float, row: np.ndarray) -> None:
+        """Write one snapshot into ``row`` (length ``layout.width``)."""
+        code = self.strings.code
+        to_xyzquat = pin.SE3ToXYZQUAT
+        lay = self.layout
+        row[0] = snapshot.tick
+        row[1] = snapshot.time
+        row[2] = snapshot.compute_time
+        row[3] = wall
+        row[4] = code(snapshot.controller)
+        row[5] = code(snapshot.solver_status)
+        o = lay.q_offset
+        nq, nv = lay.nq, lay.nv
+        row[o : o + nq] = snapshot.q
+        row[o + nq : o + nq + nv] = snapshot.v
+        row[o + nq + nv : o + nq + nv + 3] = snapshot.com
+        for task, (o, rows, has_pose) in zip(snapshot.tasks.values(), self._tasks, strict=True):
+            row[o] = task.active
+            row[o + 1] = task.lambda_
+            row[o + 2] = code(task.control_mode)
+            row[o + 3] = code(task.state)
+            row[o + 4] = code(task.base_link)
+            o += 5
+            row[o : o + rows] = task.weight
+            row[o + rows : o + 2 * rows] = task.error
+            if has_pose:
+                o += 2 * rows
+                row[o : o + 7] = to_xyzquat(task.reference)
+                row[o + 7 : o + 14] = to_xyzquat(task.pose)
+                row[o + 14 : o + 20] = task.velocity_reference
+        o = lay.frames_offset
+        frames = snapshot.frames
+        for name in self._frames:
+            row[o : o + 7] = to_xyzquat(frames[name])
+            o += 7
+        if self.sim is not None:
+            self._encode_sim(row)
+
+    def _encode_sim(self, row: np.ndarray) -> None:
+        lay, sim = self.layout, self.sim
+        assert sim is not None
+        o = lay.sim_offset
+        row[o : o + lay.nq] = sim.measured_q()
+        row[o + lay.nq : o + lay.nq + lay.nv] = sim.measured_v()
+        o += lay.nq + lay.nv
+        for name in lay.objects:
+            row[o : o + 7] = pin.SE3ToXYZQUAT(sim.body_pose(name))
+            o += 7
+        contacts = sim.contact_forces()
+        if len(contacts) > MAX_CONTACT_PAIRS:
+            self.truncated_contacts += 1
+        row[o] = min(len(contacts), MAX_CONTACT_PAIRS)
+        o += 1
+        row[o : o + 5 * MAX_CONTACT_PAIRS] = 0.0  # no stale pairs from an earlier tick
+        for (body1, body2), force in list(contacts.items())[:MAX_CONTACT_PAIRS]:
+            row[o] = self.strings.code(body1)
+            row[o + 1] = self.strings.code(body2)
+            row[o + 2 : o + 5] = force
+            o += 5
