@@ -15,6 +15,7 @@ from rich.tree import Tree
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.cli import register as register_record_commands
+from cartesio_cli.repl import repl
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.loop import RunStats
 from cartesio_cli.session import RobotSource, Session
@@ -22,6 +23,8 @@ from cartesio_cli.stack.loader import load_problem
 from cartesio_cli.stack.problem import Problem
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.cartesian import CartesianTask
+from cartesio_cli.teleop import teleop
+from cartesio_cli.viz.options import DEFAULT_HOST, DEFAULT_PORT, WebHostOpt, WebOpt, WebPortOpt
 
 app = typer.Typer(
     help="Cartesian control of redundant, floating-base robots from a YAML stack.",
@@ -31,7 +34,6 @@ app = typer.Typer(
 )
 console = Console()
 err_console = Console(stderr=True)
-register_record_commands(app)  # replay, diff, plot, info, recover
 
 RobotOpt = Annotated[Path | None, typer.Option("--robot", help="Robot file (robots/<name>.yaml).")]
 UrdfOpt = Annotated[
@@ -213,6 +215,9 @@ def run(
     snapshot: Annotated[
         Path | None, typer.Option("--snapshot", help="Save a PNG of the final state (MuJoCo).")
     ] = None,
+    web: WebOpt = False,
+    web_port: WebPortOpt = DEFAULT_PORT,
+    web_host: WebHostOpt = DEFAULT_HOST,
     record: RecordOpt = None,
     no_record: NoRecordOpt = False,
     bag_storage: BagStorageOpt = "mcap",
@@ -242,8 +247,11 @@ def run(
 
         bag = record or default_bag_path(stack)
         attach_recorder(session, bag, storage=bag_storage)
-    with console.status(f"running {duration:g} s on the {backend} backend..."):
-        stats = session.run(duration)
+    if web:
+        stats = _run_with_web(session, web_host, web_port, duration)
+    else:
+        with console.status(f"running {duration:g} s on the {backend} backend..."):
+            stats = session.run(duration)
     _summary(session, stats, duration, rate)
     if session.backend.name == "mujoco":
         _simulation_summary(session)
@@ -254,6 +262,27 @@ def run(
         console.print(f"video: {video}")
     if bag is not None:
         console.print(f"recording: {bag}  (cartesio info {bag})")
+
+
+def _run_with_web(session: Session, host: str, port: int, duration: float) -> RunStats:
+    """Serve the 3-D page while the loop runs in real time in its own thread."""
+    from cartesio_cli.viz import start_web
+
+    page = start_web(session, host, port)
+    console.print(f"web page: [bold]{page.url}[/] (Ctrl-C to stop)")
+    try:
+        page.wait(duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        page.close()
+        session.close()
+    return session.loop.stats
+
+
+app.command()(repl)
+app.command()(teleop)
+register_record_commands(app)  # replay, diff, plot, info, recover
 
 
 def main() -> None:

@@ -10,8 +10,16 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -c constraints.txt -e ".[${extras}]"
-# Offscreen rendering (MuJoCo snapshots and videos) needs OSMesa on a headless machine.
-if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null && ! ldconfig -p | grep -q libOSMesa; then
-  (apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null) \
-    || echo "warning: could not install libosmesa6: offscreen rendering tests will be skipped" >&2
+# System packages: OSMesa for offscreen MuJoCo rendering on a headless machine; with the
+# "web" extra, Debian's Chromium for the web page's browser test (no browser download).
+apt_packages=""
+ldconfig -p | grep -q libOSMesa || apt_packages="libosmesa6"
+case ",$extras," in *,web,*) command -v chromium >/dev/null || apt_packages="$apt_packages chromium";; esac
+if [ -n "$apt_packages" ]; then
+  if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null; then
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $apt_packages >/dev/null) \
+      || echo "warning: could not install $apt_packages: the tests needing them will be skipped" >&2
+  else
+    echo "note: install $apt_packages for offscreen rendering / browser tests" >&2
+  fi
 fi

@@ -1,0 +1,77 @@
+"""``cartesio repl``: an interactive Python prompt with one variable per task."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+from cartesio_cli.repl.connection import ClientFactory, Link, open_link
+from cartesio_cli.repl.console import interact
+from cartesio_cli.repl.namespace import banner, build_namespace
+from cartesio_cli.repl.options import (
+    DEFAULTS,
+    BackendOpt,
+    ConnectOpt,
+    DomainOpt,
+    RateOpt,
+    RobotOpt,
+    StackArg,
+    TargetsOpt,
+    standalone,
+)
+from cartesio_cli.session import RobotSource
+from cartesio_cli.viz.options import DEFAULT_HOST, DEFAULT_PORT, WebHostOpt, WebOpt, WebPortOpt
+
+# Replaced in tests (or by another middleware) to build the --connect client.
+CLIENT_FACTORY: ClientFactory | None = None
+
+
+def repl(
+    stack: StackArg = None,
+    connect: ConnectOpt = False,
+    domain_id: DomainOpt = None,
+    rate: RateOpt = DEFAULTS["rate"],
+    backend: BackendOpt = DEFAULTS["backend"],
+    robot: RobotOpt = None,
+    play_targets: TargetsOpt = False,
+    web: WebOpt = False,
+    web_port: WebPortOpt = DEFAULT_PORT,
+    web_host: WebHostOpt = DEFAULT_HOST,
+) -> None:
+    """Interactive prompt: each task is a variable (LeftArm.move(dz=-0.1, t=2), status(), ...)."""
+    link = open_link(
+        stack,
+        connect,
+        domain_id,
+        RobotSource(robot_file=robot) if robot is not None else None,
+        rate,
+        backend,
+        play_targets,
+        CLIENT_FACTORY,
+    )
+    with link:
+        run_repl(link, web, web_host, web_port)
+
+
+def run_repl(
+    link: Link, web: bool = False, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT
+) -> None:
+    """Open the prompt on ``link`` (and the web page with ``web``) until the user quits."""
+    extras: dict[str, Any] = {}
+    if link.runner is not None:
+        extras["runner"] = link.runner
+    if web:
+        from cartesio_cli.viz import start_web
+
+        page = start_web(link.client("web"), host, port, robot=link.robot)
+        link.on_close(page.close)
+        extras["web"] = page
+        print(f"web page: {page.url}")
+    names = build_namespace(link.client("repl"), extras)
+    with contextlib.suppress(SystemExit):  # exit() ends the prompt, not the program
+        interact(names, banner(link.description, names))
+
+
+def main() -> None:
+    """``python -m cartesio_cli.repl``."""
+    standalone(repl)

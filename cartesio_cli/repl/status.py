@@ -1,0 +1,49 @@
+"""A status table of every task, from one snapshot (so the rows are consistent)."""
+
+from __future__ import annotations
+
+import numpy as np
+from rich import box
+from rich.table import Table
+
+from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
+
+
+def _position(task: TaskSnapshot) -> str:
+    if task.pose is None:
+        return "-"
+    return " ".join(f"{v:+.3f}" for v in task.pose.translation)
+
+
+def _error(task: TaskSnapshot) -> str:
+    if task.error.size == 0:
+        return "-"
+    if task.kind in ("Cartesian", "Com") and task.pose is not None:
+        return f"{np.linalg.norm(task.error[:3]) * 1e3:.2f} mm"
+    return f"{np.linalg.norm(task.error):.4f}"
+
+
+def status_table(snapshot: Snapshot) -> Table:
+    """Task, kind, activity, mode, base link, state, position and error of every task."""
+    table = Table(
+        title=f"{snapshot.controller} controller, t = {snapshot.time:.2f} s, "
+        f"solver {snapshot.solver_status}",
+        title_justify="left",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+    )
+    for column in ("task", "kind", "on", "mode", "base link", "state", "position (m)", "error"):
+        table.add_column(column, justify="right" if column == "error" else "left")
+    for task in snapshot.tasks.values():
+        posed = task.pose is not None
+        table.add_row(
+            task.name,
+            task.kind,
+            "yes" if task.active else "[dim]no[/]",
+            task.control_mode if posed else "-",
+            task.base_link if posed else "-",
+            "[yellow]reaching[/]" if task.state == "reaching" else task.state,
+            _position(task),
+            _error(task),
+        )
+    return table
