@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.tree import Tree
 
+from cartesio_cli.behave.cli import behave
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.cli import register as register_record_commands
@@ -280,6 +281,7 @@ def _run_with_web(session: Session, host: str, port: int, duration: float) -> Ru
     return session.loop.stats
 
 
+app.command()(behave)
 app.command()(repl)
 app.command()(teleop)
 register_record_commands(app)  # replay, diff, plot, info, recover

@@ -234,7 +234,7 @@ class ReferenceHandle(TaskHandle):
                 pose = pin.SE3(pose.rotation @ start.rotation, start.translation + pose.translation)
             if isinstance(t, bool) or not (isinstance(t, int | float) and math.isfinite(t)):
                 raise self._error(f"waypoint {i} has a non-finite time {t!r}")
-            timed.append((now + float(t), pose))
+            timed.append((float(t), pose))  # relative to `now`, the trajectory start
         try:
             trajectory = WaypointTrajectory(timed, start, now, self.limits)
         except ValueError as exc:

@@ -22,6 +22,7 @@ import pinocchio as pin
 
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.interface.handles import pose_from_quaternion
+from cartesio_cli.stack.loader import load_problem
 
 if TYPE_CHECKING:
     from cartesio_cli.runtime.loop import ControlLoop
@@ -43,7 +44,11 @@ TASK_METHODS = {
     "set_position_reference": ("position",),
     "set_reference_posture": ("posture",),
 }
-GLOBAL_METHODS = {"reset": (), "load_controller": ("name",), "set_module": ("name", "enabled")}
+GLOBAL_METHODS = {
+    "reset": (),
+    "load_controller": ("name", "stack"),  # stack: a stack file path (default: the current)
+    "set_module": ("name", "enabled"),
+}
 
 
 def pose_to_dict(pose: pin.SE3) -> dict[str, list[float]]:
@@ -93,7 +98,9 @@ class Command:
                 return loop.controller.reset()
             if self.method == "set_module":
                 return loop.module(str(self.args["name"])).set_enabled(bool(self.args["enabled"]))
-            return loop.load_controller(str(self.args["name"])).name
+            stack = self.args.get("stack")
+            problem = load_problem(stack) if stack else None
+            return loop.load_controller(str(self.args["name"]), problem).name
         handle: Any = loop.controller.get_task(self.task)
         if not hasattr(handle, self.method):
             raise CartesioError(f"a {handle.kind} task has no '{self.method}'", task=self.task)
@@ -123,6 +130,50 @@ class Command:
         return cls(
             data["method"], data.get("task"), data.get("args", {}), data.get("source", "api")
         )
+
+
+def command_from_call(
+    task: str, method: str, *args: Any, source: str = "api", **kwargs: Any
+) -> Command:
+    """The :class:`Command` for ``handle.method(*args, **kwargs)`` (poses encoded as dicts)."""
+    names = TASK_METHODS.get(method)
+    if names is None:
+        raise CartesioError(f"'{method}' is not a task command", task=task)
+    if len(args) > len(names):
+        raise CartesioError(f"{method} takes at most {len(names)} arguments", task=task)
+    values = dict(zip(names, args, strict=False)) | kwargs
+    if isinstance(values.get("pose"), pin.SE3):
+        values["pose"] = pose_to_dict(values["pose"])
+    if "waypoints" in values:
+        values["waypoints"] = [
+            [float(t), pose_to_dict(p) if isinstance(p, pin.SE3) else p]
+            for t, p in values["waypoints"]
+        ]
+    for key in ("twist", "position", "weight"):
+        if key in values and np.ndim(values[key]) > 0:
+            values[key] = [float(x) for x in np.asarray(values[key], dtype=float)]
+    return Command(method, task, values, source)
+
+
+class CommandingHandle:
+    """A task handle whose commands go through :meth:`ControlLoop.execute` (so they are
+    recorded and replayable); queries go straight to the handle."""
+
+    def __init__(self, loop: ControlLoop, handle: Any, source: str = "api") -> None:
+        self._loop = loop
+        self._handle = handle
+        self._source = source
+
+    def __getattr__(self, name: str) -> Any:
+        if name in TASK_METHODS and hasattr(self._handle, name):
+            task = self._handle.name
+
+            def call(*args: Any, **kwargs: Any) -> Any:
+                command = command_from_call(task, name, *args, source=self._source, **kwargs)
+                return self._loop.execute(command)
+
+            return call
+        return getattr(self._handle, name)
 
 
 def _pairs(waypoints: Any, task: str) -> list[tuple[Any, Any]]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -121,20 +122,32 @@ class ControlLoop:
         self.stats.record(result, elapsed)
         return result
 
-    def _apply_commands(self) -> None:
-        for command, future in self.commands.drain():
-            error: str | None = None
-            try:
-                self.robot.update(self.q)
-                future.set_result(command.apply(self))
-            except CartesioError as exc:
-                error = exc.format()
-                future.set_exception(exc)
-            except Exception as exc:  # a bug in a command must not stop the robot
-                error = f"internal error: {type(exc).__name__}: {exc}"
-                future.set_exception(CartesioError(error, task=command.task))
+    def execute(self, command: Command) -> Any:
+        """Apply a command now, in the calling thread, and tell the command listeners.
+
+        Only for the thread that drives the loop (offline runs, behaviours in-process);
+        other threads submit to :attr:`commands`. Raises the command's :class:`CartesioError`.
+        """
+        error: str | None = None
+        try:
+            self.robot.update(self.q)
+            return command.apply(self)
+        except CartesioError as exc:
+            error = exc.format()
+            raise
+        except Exception as exc:  # a bug in a command must not stop the robot
+            error = f"internal error: {type(exc).__name__}: {exc}"
+            raise CartesioError(error, task=command.task) from exc
+        finally:
             for listener in self.command_listeners:
                 listener(self.time, command, error)
+
+    def _apply_commands(self) -> None:
+        for command, future in self.commands.drain():
+            try:
+                future.set_result(self.execute(command))
+            except CartesioError as exc:
+                future.set_exception(exc)
 
     def module(self, name: str) -> FeedbackModule:
         """A feedback module by name."""

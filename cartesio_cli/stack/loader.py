@@ -35,8 +35,21 @@ TYPE_KEYS: dict[str, set[str]] = {
     "Subtask": {"task"},
     "JointLimits": {"limits", "bound_scaling"},
     "VelocityLimits": {"limits", "bound_scaling"},
+    # CENTAURO's add-on tasks (validated when built: see tasks/wheels.py)
+    "WheelRolling": {"wheel_name", "wheel_radius", "contact_plane_normal", "include_z_axis"},
+    "CentauroSteering": {
+        "wheel_name", "max_steering_speed", "deadzone", "hysteresis", "hysteresis_comparator",
+        "contact_plane_normal",
+    },
+}  # fmt: skip
+REQUIRED_KEYS = {
+    "Cartesian": {"distal_link"},
+    "Gaze": {"distal_link"},
+    "Subtask": {"task"},
+    "WheelRolling": {"wheel_name", "wheel_radius"},
+    "CentauroSteering": {"wheel_name"},
 }
-REQUIRED_KEYS = {"Cartesian": {"distal_link"}, "Gaze": {"distal_link"}, "Subtask": {"task"}}
+PARAM_TYPES = ("WheelRolling", "CentauroSteering")  # keep their own keys in TaskSpec.params
 # Keys CartesI/O plugins use that we accept and ignore (with a warning).
 KNOWN_FOREIGN_KEYS = {
     "is_body_jacobian", "use_local_subspace", "stiffness", "damping", "force_dead_zone",
@@ -351,6 +364,8 @@ def _parse_task(label: str, raw: Any, path: Path | None, warnings: list[str]) ->
         spec.subtask_of = check("task", isinstance(raw["task"], str), "a task label")
         if spec.indices is None:
             raise spec.error("a Subtask needs 'indices'", "indices")
+    if kind in PARAM_TYPES:
+        spec.params = {k: raw[k] for k in TYPE_KEYS[kind] if k in raw}
     if kind == "Postural" and spec.indices is not None:
         raise spec.error("a Postural task takes no 'indices' (use disabled_joints)", "indices")
     return spec

@@ -19,7 +19,7 @@ from typing import Any
 
 from cartesio_cli.errors import CartesioError
 
-TASK_TYPES = ("Cartesian", "Com", "Postural", "Gaze", "Subtask")
+TASK_TYPES = ("Cartesian", "Com", "Postural", "Gaze", "Subtask", "WheelRolling", "CentauroSteering")
 CONSTRAINT_TYPES = ("JointLimits", "VelocityLimits")
 
 Weight = float | list[float] | dict[str, float]
@@ -49,6 +49,7 @@ class TaskSpec:
     limits: Any = None
     bound_scaling: float = 1.0
     subtask_of: str | None = None
+    params: dict[str, Any] = field(default_factory=dict)  # type-specific keys (wheel tasks)
     file: Path | None = None
     line: int | None = None
     lines: dict[str, int] = field(default_factory=dict)

@@ -15,12 +15,15 @@ from cartesio_cli.tasks.limits import (
 )
 from cartesio_cli.tasks.postural import PosturalTask
 from cartesio_cli.tasks.subtask import Subtask
+from cartesio_cli.tasks.wheels import SteeringTask, WheelRollingTask
 
 TASK_CLASSES: dict[str, type[Task]] = {
     "Cartesian": CartesianTask,
     "Com": ComTask,
     "Postural": PosturalTask,
     "Gaze": GazeTask,
+    "WheelRolling": WheelRollingTask,
+    "CentauroSteering": SteeringTask,
 }
 BOUND_CLASSES: dict[str, type[BoundConstraint]] = {
     "JointLimits": JointLimitsConstraint,

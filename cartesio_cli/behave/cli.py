@@ -1,0 +1,120 @@
+"""``cartesio behave FILE``: run a behaviour file with live progress and a summary.
+
+Registered on the main typer app by ``app.command()(behave)``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from cartesio_cli.behave.launch import behaviour_stack, open_session
+from cartesio_cli.behave.launch import connect as connect_robot
+from cartesio_cli.behave.progress import BehaviourProgress, result_table
+from cartesio_cli.behave.runner import (
+    BehaviourResult,
+    Listener,
+    Transition,
+    load_behaviour,
+    run_behaviour,
+)
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.stack.loader import load_problem
+
+__all__ = ["behave"]
+
+console = Console()
+
+
+def behave(
+    file: Annotated[Path, typer.Argument(help="Behaviour file (behaviors/<name>.py).")],
+    backend: Annotated[str, typer.Option(help="kinematic or mujoco (in-process runs).")] = "mujoco",
+    connect: Annotated[
+        bool,
+        typer.Option("--connect", help="Drive a running `cartesio run --ros` server instead."),
+    ] = False,
+    video: Annotated[
+        Path | None, typer.Option("--video", help="Write an MP4 of the run (MuJoCo).")
+    ] = None,
+    rate: Annotated[
+        float | None, typer.Option(help="Control rate, Hz (default: the behaviour's).")
+    ] = None,
+    record: Annotated[
+        Path | None,
+        typer.Option("--record", help="Record the run (and every transition) to this bag."),
+    ] = None,
+) -> None:
+    """Run a behaviour (a state machine) against a backend, or a running server."""
+    cls = load_behaviour(file)
+    behaviour = cls()
+    session: Any = None
+    listeners: list[Listener] = []
+    if connect:
+        if video is not None or record is not None:
+            raise CartesioError("--video and --record need an in-process run (not --connect)")
+        robot: Any = connect_robot(load_problem(behaviour_stack(cls, file)).scene)
+        where = "the running server"
+    else:
+        session, robot = open_session(cls, file, backend, rate, video)
+        where = f"the {backend} backend at {rate or cls.rate:g} Hz"
+        if record is not None:
+            listeners.append(_recorder(session, record, cls.__name__))
+    summary = (cls.__doc__ or "").strip().splitlines()
+    console.print(f"[bold]{cls.__name__}[/] on {where}" + (f": {summary[0]}" if summary else ""))
+    try:
+        with BehaviourProgress(cls.__name__, lambda: robot.time, console) as progress:
+            result = run_behaviour(
+                behaviour, robot, [progress.on_transition, *listeners], on_state=progress.on_state
+            )
+    finally:
+        if session is not None:
+            session.close()
+        close = getattr(getattr(robot, "client", None), "close", None)
+        if connect and close is not None:
+            close()
+    _summary(result, video, record)
+    if not result.success:
+        raise typer.Exit(1)
+
+
+def _recorder(session: Any, path: Path, machine: str) -> Listener:
+    """Record the session to a bag; the returned listener records every transition."""
+    try:
+        from cartesio_cli.record.recorder import attach_recorder
+    except ImportError as exc:
+        raise CartesioError(f"--record needs the recorder (cartesio_cli.record): {exc}") from None
+    recorder = attach_recorder(session, path)
+
+    def on_transition(t: Transition) -> None:
+        recorder.record_transition(t.time, machine, t.source, t.target, t.event)
+
+    return on_transition
+
+
+def _summary(result: BehaviourResult, video: Path | None, record: Path | None) -> None:
+    console.print(result_table(result))
+    if result.metrics:
+        table = Table(title="measured")
+        table.add_column("what")
+        table.add_column("value", justify="right")
+        for key, value in result.metrics.items():
+            table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+        console.print(table)
+    speed = result.duration / result.wall if result.wall > 0 else 0.0
+    console.print(
+        f"{result.duration:.1f} s of control time in {result.wall:.1f} s wall ({speed:.1f}×)"
+    )
+    if result.traceback:
+        console.print(result.traceback, style="dim", highlight=False)
+    if result.success:
+        console.print(f"[green]{result.name} succeeded[/] (final state '{result.final_state}')")
+    else:
+        console.print(f"[bold red]{result.name} failed:[/] {result.message}", highlight=False)
+    if video is not None:
+        console.print(f"video: {video}")
+    if record is not None:
+        console.print(f"recording: {record}")

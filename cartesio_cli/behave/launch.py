@@ -1,0 +1,63 @@
+"""Where a behaviour runs: an in-process session built from its stack, or a remote server."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Any
+
+from cartesio_cli.behave.machine import Behaviour
+from cartesio_cli.behave.robot import ClientRobot, InProcessRobot
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.session import Session
+
+__all__ = ["behaviour_stack", "connect", "open_session"]
+
+
+def behaviour_stack(cls: type[Behaviour], path: Path) -> Path:
+    """The stack file a behaviour declares (``stack = ...``, relative to its file)."""
+    if not cls.stack:
+        raise CartesioError(
+            f"{cls.__name__} declares no stack: set stack = '<stack file>' in the class",
+            file=path,
+        )
+    stack = (path.parent / cls.stack).resolve()
+    if not stack.exists():
+        raise CartesioError(f"stack file '{cls.stack}' not found (looked at {stack})", file=path)
+    return stack
+
+
+def open_session(
+    cls: type[Behaviour],
+    path: Path,
+    backend: str = "mujoco",
+    rate: float | None = None,
+    video: Path | None = None,
+) -> tuple[Session, InProcessRobot]:
+    """Build the behaviour's session (its stack, on ``backend``) and the robot it sees."""
+    session = Session.build(behaviour_stack(cls, path), rate=rate or cls.rate, backend=backend)
+    session.loop.schedule = None  # the stack's `targets:` are for `cartesio run`, not here
+    if video is not None:
+        session.record_video(video)
+    return session, InProcessRobot(session)
+
+
+def connect(scene: list[dict[str, Any]] | None = None) -> ClientRobot:
+    """A robot behind a running ``cartesio run --ros`` server (needs the ROS 2 client).
+
+    ``scene`` lists the objects the behaviour may ask about (their declared poses).
+    """
+    try:
+        ros: Any = importlib.import_module("cartesio_cli.ros")
+        client_class = ros.RosClient
+    except (ImportError, AttributeError) as exc:
+        raise CartesioError(
+            f"--connect needs the ROS 2 client (cartesio_cli.ros.RosClient): {exc}"
+        ) from None
+    try:
+        client = client_class()
+    except CartesioError:
+        raise
+    except Exception as exc:
+        raise CartesioError(f"cannot connect to the controller: {exc}") from None
+    return ClientRobot(client, scene)
