@@ -68,6 +68,7 @@ def test_a_reference_step_respects_velocity_acceleration_and_jerk_limits() -> No
 
 def test_waypoints_are_reached_on_time_with_continuous_velocity() -> None:
     session, hand = panda()
+    session.loop.run(0.3)  # waypoint times count from when they are sent, not from t = 0
     start = hand.get_current_pose()
     waypoints = [
         (1.0, moved(start, [0.1, 0.0, 0.0], [0.0, 0.0, 0.3])),
