@@ -45,8 +45,11 @@ def behave(
     ] = None,
     record: Annotated[
         Path | None,
-        typer.Option("--record", help="Record the run (and every transition) to this bag."),
+        typer.Option(
+            "--record", help="Bag of the run and its transitions (default bags/<file>-<time>)."
+        ),
     ] = None,
+    no_record: Annotated[bool, typer.Option("--no-record", help="Do not record the run.")] = False,
 ) -> None:
     """Run a behaviour (a state machine) against a backend, or a running server."""
     cls = load_behaviour(file)
@@ -56,12 +59,16 @@ def behave(
     if connect:
         if video is not None or record is not None:
             raise CartesioError("--video and --record need an in-process run (not --connect)")
+        no_record = True  # the server records its own run
         robot: Any = connect_robot(load_problem(behaviour_stack(cls, file)).scene)
         where = "the running server"
     else:
         session, robot = open_session(cls, file, backend, rate, video)
         where = f"the {backend} backend at {rate or cls.rate:g} Hz"
-        if record is not None:
+        if not no_record:
+            from cartesio_cli.record.recorder import default_bag_path
+
+            record = record or default_bag_path(file)
             listeners.append(_recorder(session, record, cls.__name__))
     summary = (cls.__doc__ or "").strip().splitlines()
     console.print(f"[bold]{cls.__name__}[/] on {where}" + (f": {summary[0]}" if summary else ""))
@@ -83,10 +90,8 @@ def behave(
 
 def _recorder(session: Any, path: Path, machine: str) -> Listener:
     """Record the session to a bag; the returned listener records every transition."""
-    try:
-        from cartesio_cli.record.recorder import attach_recorder
-    except ImportError as exc:
-        raise CartesioError(f"--record needs the recorder (cartesio_cli.record): {exc}") from None
+    from cartesio_cli.record.recorder import attach_recorder
+
     recorder = attach_recorder(session, path)
 
     def on_transition(t: Transition) -> None:
