@@ -18,6 +18,7 @@ from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.cli import register as register_record_commands
 from cartesio_cli.repl import repl
 from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.ros.cli import ros_app
 from cartesio_cli.runtime.loop import RunStats
 from cartesio_cli.session import RobotSource, Session
 from cartesio_cli.stack.loader import load_problem
@@ -198,7 +199,10 @@ def _violations(count: int) -> str:
 @app.command()
 def run(
     stack: Annotated[Path, typer.Argument(help="Stack file.")],
-    duration: Annotated[float, typer.Option(help="Control time to run, seconds.")] = 5.0,
+    duration: Annotated[
+        float | None,
+        typer.Option(help="Control time to run, s (default 5; with --ros: until Ctrl-C)."),
+    ] = None,
     rate: Annotated[float, typer.Option(help="Control rate, Hz.")] = 1000.0,
     backend: Annotated[str, typer.Option(help="kinematic or mujoco.")] = "kinematic",
     feedback: Annotated[
@@ -219,6 +223,15 @@ def run(
     web: WebOpt = False,
     web_port: WebPortOpt = DEFAULT_PORT,
     web_host: WebHostOpt = DEFAULT_HOST,
+    ros: Annotated[
+        bool, typer.Option("--ros", help="Serve the ROS 2 API under /cartesian (real time).")
+    ] = False,
+    domain_id: Annotated[
+        int | None, typer.Option("--domain-id", help="ROS_DOMAIN_ID (default: the environment's).")
+    ] = None,
+    subnet: Annotated[
+        bool, typer.Option("--subnet", help="Discover peers on the subnet, not only this host.")
+    ] = False,
     record: RecordOpt = None,
     no_record: NoRecordOpt = False,
     bag_storage: BagStorageOpt = "mcap",
@@ -229,7 +242,7 @@ def run(
     home: HomeOpt = None,
 ) -> None:
     """Run the stack's controller on a backend, record it, and print a summary."""
-    if duration <= 0:
+    if duration is not None and duration <= 0:
         raise CartesioError(f"--duration must be positive, got {duration}")
     session = Session.build(
         stack, _source(robot, urdf, srdf, floating_base, home), rate, backend, feedback
@@ -242,12 +255,15 @@ def run(
         session.open_viewer()
     if video is not None:
         session.record_video(video)
-    bag = None
-    if not no_record:
-        from cartesio_cli.record import attach_recorder, default_bag_path
+    bag = None if no_record else (record or _default_bag(stack))
+    if ros:
+        _serve_ros(session, bag, bag_storage, domain_id, subnet, duration)
+        return
+    if bag is not None:
+        from cartesio_cli.record import attach_recorder
 
-        bag = record or default_bag_path(stack)
         attach_recorder(session, bag, storage=bag_storage)
+    duration = 5.0 if duration is None else duration
     if web:
         stats = _run_with_web(session, web_host, web_port, duration)
     else:
@@ -261,6 +277,48 @@ def run(
         console.print(f"snapshot: {snapshot}")
     if video is not None:
         console.print(f"video: {video}")
+    if bag is not None:
+        console.print(f"recording: {bag}  (cartesio info {bag})")
+
+
+def _default_bag(stack: Path) -> Path:
+    from cartesio_cli.record import default_bag_path
+
+    return Path(default_bag_path(stack))
+
+
+def _serve_ros(
+    session: Session,
+    bag: Path | None,
+    storage: str,
+    domain_id: int | None,
+    subnet: bool,
+    duration: float | None,
+) -> None:
+    """Serve the ROS 2 API in real time until Ctrl-C (or ``duration``), recording the run."""
+    from cartesio_cli.ros.server import ServerConfig, serve
+
+    def prepare(server: Any) -> None:
+        if bag is not None:
+            from cartesio_cli.record import attach_recorder
+
+            attach_recorder(session, bag, runner=server.runner, storage=storage)
+
+    def ready(server: Any) -> None:
+        tasks = ", ".join(server.bridge.latest.tasks)
+        console.print(f"[green]serving /cartesian[/] ({tasks}); Ctrl-C to stop")
+
+    session.loop.schedule = None  # the stack's targets are for offline runs
+    try:
+        timing = serve(session, ServerConfig(domain_id=domain_id, subnet=subnet), duration,
+                       on_ready=ready, prepare=prepare)  # fmt: skip
+    finally:
+        session.close()
+    console.print(
+        f"loop: {timing.ticks} ticks, period jitter RMS {timing.jitter_rms * 1e3:.3f} ms "
+        f"(p99 {timing.jitter_p99 * 1e3:.3f} ms), compute p50 {timing.compute_p50 * 1e6:.0f} µs "
+        f"p99 {timing.compute_p99 * 1e6:.0f} µs, overruns {timing.overruns}"
+    )
     if bag is not None:
         console.print(f"recording: {bag}  (cartesio info {bag})")
 
@@ -281,6 +339,7 @@ def _run_with_web(session: Session, host: str, port: int, duration: float) -> Ru
     return session.loop.stats
 
 
+app.add_typer(ros_app, name="ros")
 app.command()(behave)
 app.command()(repl)
 app.command()(teleop)

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Create .venv (if missing) and install cartesio with the pinned dependency versions.
-#   scripts/setup.sh [extras]      extras default: sim  (e.g. "sim,dev,bench")
+#   scripts/setup.sh [extras]      extras default: sim  (e.g. "sim,dev,bench,web,ros")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extras="${1:-sim}"
@@ -9,7 +9,10 @@ if [ ! -x .venv/bin/python ]; then
   "$python" -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -c constraints.txt -e ".[${extras}]"
+# "ros" is not a pip extra: ROS 2 wheels and the project's interfaces come from setup_ros.sh.
+pip_extras="$(echo ",$extras," | sed 's/,ros,/,/g; s/^,//; s/,$//')"
+.venv/bin/python -m pip install --quiet -c constraints.txt -e ".[${pip_extras}]"
+case ",$extras," in *,ros,*) scripts/setup_ros.sh;; esac
 # System packages: OSMesa for offscreen MuJoCo rendering on a headless machine; with the
 # "web" extra, Debian's Chromium for the web page's browser test (no browser download).
 apt_packages=""

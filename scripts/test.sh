@@ -3,7 +3,7 @@
 #   scripts/test.sh [pytest args]     e.g. scripts/test.sh -m "not slow"
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh sim,dev,bench,web
+scripts/setup.sh sim,dev,bench,web,ros
 export MUJOCO_GL="${MUJOCO_GL:-osmesa}"
 .venv/bin/ruff check cartesio_cli tests bench
 .venv/bin/ruff format --check cartesio_cli tests bench

@@ -176,6 +176,7 @@ class ReferenceHandle(TaskHandle):
         self._twist_frame: str | None = None
         self._twist_time = -math.inf
         self._applied_twist: np.ndarray | None = None
+        self._target: pin.SE3 | None = None  # the last pose target given to the filter
         self._moving = False
 
     # ------------------------------------------------------------------ pose access
@@ -204,7 +205,14 @@ class ReferenceHandle(TaskHandle):
         """Go to ``pose`` (in the base link) through the jerk-limited online filter."""
         pose = _checked_pose(pose, self.name)
         self._require_mode(ControlMode.POSITION, "pose references")
+        if (
+            self._trajectory is None
+            and self._target is not None
+            and np.array_equal(pose.homogeneous, self._target.homogeneous)
+        ):
+            return  # the same target again (a streaming client): nothing to re-plan
         self._trajectory = None
+        self._target = pose
         self._filter.set_target(pose)
         self._moving = True
 
@@ -245,6 +253,7 @@ class ReferenceHandle(TaskHandle):
                 "waypoints too fast for the task's limits: " + "; ".join(map(str, violations))
             )
         self._trajectory = trajectory
+        self._target = None
         self._moving = True
 
     def set_velocity_reference(self, twist: Sequence[float], frame: str | None = None) -> None:
@@ -264,6 +273,7 @@ class ReferenceHandle(TaskHandle):
         self._twist_frame = frame
         self._twist_time = self._ci.time
         self._applied_twist = None
+        self._target = None
         self._moving = True
 
     def abort(self) -> None:
@@ -273,6 +283,7 @@ class ReferenceHandle(TaskHandle):
             self._filter.reset(pose, twist)
             self._trajectory = None
         self._twist_time = -math.inf
+        self._target = None
         self._filter.brake()
         self._moving = True
 
@@ -370,6 +381,7 @@ class ReferenceHandle(TaskHandle):
         self.task.reset_reference()
         self._trajectory = None
         self._twist_time = -math.inf
+        self._target = None
         self._filter.reset(self._read_reference())
         self._moving = False
 
@@ -456,6 +468,7 @@ class CartesianHandle(ReferenceHandle):
             raise self._error("the base link cannot be the distal link itself")
         self.ctask.set_base(base_link)
         self._trajectory = None
+        self._target = None
         self._twist_time = -math.inf
         self._filter.reset(self.ctask.reference)
         self.ctask.velocity_reference[:] = 0.0

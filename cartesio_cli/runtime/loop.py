@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time as _time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,7 +26,8 @@ from cartesio_cli.stack.problem import Problem
 class RunStats:
     """What a run measured: per-tick compute time, limit violations, solver outcomes."""
 
-    tick_times: list[float] = field(default_factory=list)
+    # The last 10 minutes at 1 kHz: a long-running server must not grow without bound.
+    tick_times: deque[float] = field(default_factory=lambda: deque(maxlen=600_000))
     position_violations: int = 0
     velocity_violations: int = 0
     statuses: dict[str, int] = field(default_factory=dict)

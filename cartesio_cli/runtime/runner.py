@@ -12,7 +12,6 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -40,30 +39,41 @@ class TimingSummary:
 
 
 class TimingStats:
-    """Period (start to start) and compute time of the last ``window`` ticks."""
+    """Period (start to start) and compute time of the last ``window`` ticks.
+
+    Ring buffers written by the loop thread; :meth:`summary` copies them, so readers in other
+    threads never iterate a container that is being appended to.
+    """
 
     def __init__(self, period: float, window: int = 10_000) -> None:
         self.period = period
-        self.periods: deque[float] = deque(maxlen=window)
-        self.computes: deque[float] = deque(maxlen=window)
+        self.window = window
+        self._periods = np.full(window, np.nan)
+        self._computes = np.full(window, np.nan)
         self.overruns = 0
         self.ticks = 0
         self._last_start: float | None = None
 
     def record(self, start: float, compute: float) -> None:
         """Account one tick that started at ``start`` and computed for ``compute`` s."""
-        if self._last_start is not None:
-            self.periods.append(start - self._last_start)
+        i = self.ticks % self.window
+        self._periods[i] = np.nan if self._last_start is None else start - self._last_start
+        self._computes[i] = compute
         self._last_start = start
-        self.computes.append(compute)
         self.ticks += 1
         if compute > self.period:
             self.overruns += 1
 
     def summary(self) -> TimingSummary:
         """Jitter (RMS and p99 of |period − nominal|) and compute-time percentiles."""
-        periods = np.asarray(self.periods) if self.periods else np.full(1, self.period)
-        computes = np.asarray(self.computes) if self.computes else np.zeros(1)
+        periods = self._periods.copy()
+        computes = self._computes.copy()
+        periods = periods[np.isfinite(periods)]
+        computes = computes[np.isfinite(computes)]
+        if periods.size == 0:
+            periods = np.full(1, self.period)
+        if computes.size == 0:
+            computes = np.zeros(1)
         deviation = np.abs(periods - self.period)
         return TimingSummary(
             ticks=self.ticks,

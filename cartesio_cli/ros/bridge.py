@@ -1,0 +1,93 @@
+"""The ROS side's only way into the control loop: commands become futures, state is read
+from snapshots. Nothing here touches a task handle; the loop thread applies every command.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.runner import RealtimeRunner
+from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
+
+
+@dataclass(frozen=True)
+class CallResult:
+    """How a command ended: applied (with its JSON-friendly value) or rejected (message)."""
+
+    success: bool
+    message: str = ""
+    value: Any = None
+    tick: int = 0  # snapshots of this tick or later show the command's effect
+
+
+def jsonable(value: Any) -> Any:
+    """A command's return value as JSON-friendly data."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    try:
+        json.dumps(value)
+    except TypeError:
+        return str(value)
+    return value
+
+
+class LoopBridge:
+    """Submits commands to a :class:`RealtimeRunner` and reports rejected ones."""
+
+    def __init__(self, runner: RealtimeRunner, source: str = "ros") -> None:
+        self.runner = runner
+        self.source = source
+        self.rejected = 0
+        self.errors: queue.SimpleQueue[str] = queue.SimpleQueue()
+
+    def command(self, method: str, task: str | None = None, **args: Any) -> Command:
+        """A command from this bridge's source."""
+        return Command(method, task, args, self.source)
+
+    def submit(self, command: Command) -> Future[Any]:
+        """Queue a command (raises :class:`CartesioError` if invalid or the queue is full)."""
+        return self.runner.submit(command)
+
+    def call(self, command: Command, timeout: float = 2.0) -> CallResult:
+        """Apply a command and wait for it; every failure becomes a rejected result."""
+        try:
+            future = self.submit(command)
+            value = future.result(timeout)
+        except CartesioError as exc:
+            return self.reject(exc.format())
+        except FutureTimeout:
+            return self.reject(f"no answer from the control loop within {timeout} s")
+        return CallResult(True, "", jsonable(value), self.runner.loop.ticks + 1)
+
+    def reject(self, message: str) -> CallResult:
+        """Count and report a rejected input; the result to send back."""
+        self.report(message)
+        return CallResult(False, message)
+
+    def report(self, message: str) -> None:
+        """Count a rejected input and queue its message for the ``errors`` topic (any thread)."""
+        self.rejected += 1
+        self.errors.put(message)
+
+    @property
+    def latest(self) -> Snapshot:
+        """The latest snapshot (the runner publishes one before it starts)."""
+        snapshot = self.runner.latest
+        if snapshot is None:
+            raise CartesioError("the control loop has not published any state yet")
+        return snapshot
+
+    def task(self, name: str) -> TaskSnapshot:
+        """A task's latest state."""
+        return self.latest.tasks[name]

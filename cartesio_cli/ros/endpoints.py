@@ -1,0 +1,222 @@
+"""The auto-generated per-task and global ROS 2 API (inputs: topics and services).
+
+For every task of the stack, by kind (names after CartesI/O's, under ``/cartesian``):
+
+* all: services ``<task>/set_active`` (std_srvs/SetBool), ``<task>/get_task_properties``;
+* Cartesian / Gaze: ``<task>/reference`` (PoseStamped, in the base link),
+  ``<task>/velocity_reference`` (TwistStamped, in the header's frame), services
+  ``<task>/set_control_mode`` and (Cartesian) ``<task>/set_base_link``;
+* Com: ``<task>/reference`` (PointStamped, world), ``<task>/set_control_mode``;
+* Postural: ``<task>/reference`` (JointState, by joint name).
+
+Global services: ``get_task_list``, ``load_controller``, ``reset`` (std_srvs/Trigger) and
+``command`` (any runtime :class:`Command` as JSON — what :class:`RosClient` uses).
+
+Callbacks run in executor threads and only build commands: topics (on their own node and
+events executor) go through a :class:`LatestWins` stream, services wait for the loop's answer
+(one tick).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+from cartesio_msgs.srv import (
+    Command as CommandSrv,
+)
+from cartesio_msgs.srv import (
+    GetTaskList,
+    GetTaskProperties,
+    LoadController,
+    SetBaseLink,
+    SetControlMode,
+)
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.ros import names
+from cartesio_cli.ros.bridge import CallResult, LoopBridge
+from cartesio_cli.ros.conversions import pose_args, posture_args, properties_msg, twist_list
+from cartesio_cli.ros.streams import LatestWins, merge_posture
+from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.snapshot import TaskSnapshot
+
+POSE_KINDS = ("Cartesian", "Gaze")
+REFERENCE_KINDS = (*POSE_KINDS, "Com")
+QUEUE_DEPTH = 10
+
+
+def _respond(response: Any, result: CallResult) -> Any:
+    response.success = result.success
+    response.message = result.message
+    return response
+
+
+class TaskEndpoints:
+    """The subscriptions and services of one task."""
+
+    def __init__(
+        self, node: Any, bridge: LoopBridge, task: TaskSnapshot, stream_node: Any = None
+    ) -> None:
+        self.node = node
+        self.stream_node = stream_node or node  # subscriptions (a fast executor)
+        self.bridge = bridge
+        self.name = task.name
+        self.kind = task.kind
+        self.streams: dict[str, LatestWins] = {}
+        self.handles: list[Any] = []
+        topic = lambda leaf: names.task_topic(self.name, leaf)  # noqa: E731
+        self._service(SetBool, topic(names.SET_ACTIVE), self._set_active)
+        self._service(GetTaskProperties, topic(names.GET_TASK_PROPERTIES), self._properties)
+        if self.kind in POSE_KINDS:
+            self._subscribe(PoseStamped, topic(names.REFERENCE), self._on_pose, raw=True)
+            self._subscribe(TwistStamped, topic(names.VELOCITY_REFERENCE), self._on_twist, raw=True)
+        elif self.kind == "Com":
+            self._subscribe(PointStamped, topic(names.REFERENCE), self._on_point, raw=True)
+        elif self.kind == "Postural":
+            self._subscribe(JointState, topic(names.REFERENCE), self._on_posture)
+            self.streams["set_reference_posture"] = LatestWins(bridge, merge_posture)
+        if self.kind in REFERENCE_KINDS:
+            self._service(SetControlMode, topic(names.SET_CONTROL_MODE), self._set_mode)
+        if self.kind == "Cartesian":
+            self._service(SetBaseLink, topic(names.SET_BASE_LINK), self._set_base_link)
+
+    # ------------------------------------------------------------------ plumbing
+    def _service(self, srv_type: Any, name: str, callback: Any) -> None:
+        self.handles.append(self.node.create_service(srv_type, name, callback))
+
+    def _subscribe(self, msg_type: Any, name: str, callback: Any, raw: bool = False) -> None:
+        sub = self.stream_node.create_subscription(msg_type, name, callback, QUEUE_DEPTH, raw=raw)
+        self.handles.append(sub)
+
+    def _stream(self, method: str, args: Callable[[], dict[str, Any]]) -> None:
+        """Offer a reference to its stream; ``args`` is evaluated only if it is sent."""
+        stream = self.streams.get(method)
+        if stream is None:
+            stream = self.streams[method] = LatestWins(self.bridge)
+        stream.offer(lambda: self.bridge.command(method, self.name, **args()))
+
+    def _call(self, method: str, **args: Any) -> CallResult:
+        return self.bridge.call(self.bridge.command(method, self.name, **args))
+
+    def _check_frame(self, frame_id: str) -> None:
+        """A reference's header frame must be empty or the task's base link."""
+        if not frame_id:
+            return
+        base = self.bridge.task(self.name).base_link
+        if frame_id not in (base, names.tf_frame(base)):
+            raise CartesioError(
+                f"the reference is in frame '{frame_id}' but the task is expressed in '{base}' "
+                "(leave frame_id empty or set the base link first)",
+                task=self.name,
+            )
+
+    # ------------------------------------------------------------------ topics
+    # Pose, twist and point arrive serialised; decoding happens only for the one sent.
+    def _on_pose(self, data: bytes) -> None:
+        def args() -> dict[str, Any]:
+            msg = deserialize_message(data, PoseStamped)
+            self._check_frame(msg.header.frame_id)
+            return {"pose": pose_args(msg.pose)}
+
+        self._stream("set_pose_reference", args)
+
+    def _on_twist(self, data: bytes) -> None:
+        def args() -> dict[str, Any]:
+            msg = deserialize_message(data, TwistStamped)
+            frame = msg.header.frame_id
+            if frame.startswith(names.TF_PREFIX):
+                frame = frame[len(names.TF_PREFIX) :]
+            return {"twist": twist_list(msg.twist), "frame": frame or None}
+
+        self._stream("set_velocity_reference", args)
+
+    def _on_point(self, data: bytes) -> None:
+        def args() -> dict[str, Any]:
+            msg = deserialize_message(data, PointStamped)
+            self._check_frame(msg.header.frame_id)
+            p = msg.point
+            return {"position": [p.x, p.y, p.z]}
+
+        self._stream("set_position_reference", args)
+
+    def _on_posture(self, msg: JointState) -> None:
+        try:
+            posture = posture_args(msg, self.name)  # checked now: partial postures merge
+        except CartesioError as exc:
+            self.bridge.report(exc.format())
+            return
+        self.streams["set_reference_posture"].offer(
+            self.bridge.command("set_reference_posture", self.name, posture=posture)
+        )
+
+    # ------------------------------------------------------------------ services
+    def _set_active(self, request: Any, response: Any) -> Any:
+        return _respond(response, self._call("set_active", active=bool(request.data)))
+
+    def _set_mode(self, request: Any, response: Any) -> Any:
+        return _respond(response, self._call("set_control_mode", mode=request.ctrl_mode))
+
+    def _set_base_link(self, request: Any, response: Any) -> Any:
+        return _respond(response, self._call("set_base_link", base_link=request.base_link))
+
+    def _properties(self, _request: Any, response: Any) -> Any:
+        task = self.bridge.latest.tasks.get(self.name)
+        if task is None:
+            return _respond(response, self.bridge.reject(f"unknown task '{self.name}'"))
+        response.properties = properties_msg(task)
+        response.success = True
+        return response
+
+
+class GlobalEndpoints:
+    """The controller-wide services."""
+
+    def __init__(self, node: Any, bridge: LoopBridge) -> None:
+        self.node = node
+        self.bridge = bridge
+        self.handles = [
+            node.create_service(GetTaskList, names.GET_TASK_LIST, self._task_list),
+            node.create_service(LoadController, names.LOAD_CONTROLLER, self._load_controller),
+            node.create_service(Trigger, names.RESET, self._reset),
+            node.create_service(CommandSrv, names.COMMAND, self._command),
+        ]
+
+    def _task_list(self, _request: Any, response: Any) -> Any:
+        tasks = self.bridge.latest.tasks
+        response.names = list(tasks)
+        response.types = [t.kind for t in tasks.values()]
+        return response
+
+    def _load_controller(self, request: Any, response: Any) -> Any:
+        command = self.bridge.command("load_controller", name=request.controller_name)
+        return _respond(response, self.bridge.call(command))
+
+    def _reset(self, _request: Any, response: Any) -> Any:
+        return _respond(response, self.bridge.call(self.bridge.command("reset")))
+
+    def _command(self, request: Any, response: Any) -> Any:
+        try:
+            data = json.loads(request.json)
+            if not isinstance(data, dict) or not isinstance(data.get("method"), str):
+                raise ValueError("expected an object with a 'method'")
+            args = data.get("args", {})
+            if not isinstance(args, dict):
+                raise ValueError("'args' must be an object")
+            task = data.get("task")
+            if task is not None and not isinstance(task, str):
+                raise ValueError("'task' must be a string or null")
+            command = Command(data["method"], task, args, self.bridge.source)
+        except (ValueError, TypeError) as exc:
+            result = self.bridge.reject(f"malformed command JSON: {exc}")
+        else:
+            result = self.bridge.call(command)
+        _respond(response, result)
+        response.result_json = json.dumps(result.value)
+        response.tick = result.tick
+        return response

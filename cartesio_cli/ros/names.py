@@ -1,0 +1,62 @@
+"""ROS 2 names of the Cartesian API (CartesI/O's, under ``/cartesian``)."""
+
+from __future__ import annotations
+
+import re
+
+from cartesio_cli.errors import CartesioError
+
+NAMESPACE = "/cartesian"
+NODE_NAME = "cartesian"  # the server node: its parameters are /cartesian/<task>.<property>
+STREAMS_NODE_NAME = "cartesian_references"  # the reference subscriptions (events executor)
+TF_PREFIX = "ci/"
+WORLD_FRAME = "world"
+
+# Global topics and services.
+SOLUTION = f"{NAMESPACE}/solution"
+STATE = f"{NAMESPACE}/state"
+COM_POSITION = f"{NAMESPACE}/com_position"
+HEARTBEAT = f"{NAMESPACE}/heartbeat"
+ERRORS = f"{NAMESPACE}/errors"
+GET_TASK_LIST = f"{NAMESPACE}/get_task_list"
+LOAD_CONTROLLER = f"{NAMESPACE}/load_controller"
+RESET = f"{NAMESPACE}/reset"
+COMMAND = f"{NAMESPACE}/command"
+TF = "/tf"
+TF_STATIC = "/tf_static"
+
+# Per-task leaves: /cartesian/<task>/<leaf>.
+REFERENCE = "reference"
+VELOCITY_REFERENCE = "velocity_reference"
+CURRENT_REFERENCE = "current_reference"
+CURRENT_VELOCITY_REFERENCE = "current_velocity_reference"
+TASK_ERROR = "task_error"
+REACH = "reach"
+SET_ACTIVE = "set_active"
+SET_BASE_LINK = "set_base_link"
+SET_CONTROL_MODE = "set_control_mode"
+GET_TASK_PROPERTIES = "get_task_properties"
+
+# Task properties exposed as parameters "<task>.<property>".
+PROPERTIES = ("active", "lambda", "weight", "base_link", "control_mode")
+
+_VALID = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def task_topic(task: str, leaf: str) -> str:
+    """``/cartesian/<task>/<leaf>``."""
+    return f"{NAMESPACE}/{task}/{leaf}"
+
+
+def check_task_name(task: str) -> None:
+    """A task label must be usable as a ROS 2 name token."""
+    if not _VALID.match(task):
+        raise CartesioError(
+            "a task name must be a letter then letters, digits or '_' to be used as a ROS 2 name",
+            task=task,
+        )
+
+
+def tf_frame(link: str, prefix: str = TF_PREFIX) -> str:
+    """The TF frame id of a link (``ci/<link>``; ``world`` -> ``ci/world``)."""
+    return f"{prefix}{link}"
