@@ -211,7 +211,12 @@ class CartesianClient:
         self.transport = transport
         self.timeout = timeout
         self._proxies: dict[str, TaskProxy] = {}
-        self._fence = -1  # wait for snapshots newer than the last applied command
+        # Wait for snapshots newer than the last applied command — also the commands other
+        # clients had applied before this one was made.
+        try:
+            self._fence = transport.snapshot().tick + 1
+        except CartesioError:
+            self._fence = -1
 
     def call(self, command: Command) -> Any:
         """Apply a command and remember the tick after which its effect is visible."""
