@@ -96,3 +96,16 @@ def test_command_json_round_trip() -> None:
         "ros",
     )
     assert Command.from_json(command.to_json()) == command
+
+
+def test_timing_stats_keep_the_last_window_in_order() -> None:
+    from cartesio_cli.runtime.runner import TimingStats
+
+    stats = TimingStats(0.001, window=4)
+    for k in range(6):
+        stats.record(k * 0.0011, k * 1e-4)  # periods of 1.1 ms, one tick over budget
+    np.testing.assert_allclose(stats.computes, [2e-4, 3e-4, 4e-4, 5e-4])
+    np.testing.assert_allclose(stats.periods, [0.0011] * 4)
+    summary = stats.summary()
+    assert summary.ticks == 6 and summary.overruns == 0
+    assert summary.jitter_rms == pytest.approx(1e-4)

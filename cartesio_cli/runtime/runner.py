@@ -64,12 +64,24 @@ class TimingStats:
         if compute > self.period:
             self.overruns += 1
 
+    def _ordered(self, ring: np.ndarray) -> np.ndarray:
+        start = self.ticks % self.window if self.ticks >= self.window else 0
+        values = np.roll(ring.copy(), -start)
+        return values[np.isfinite(values)]
+
+    @property
+    def periods(self) -> np.ndarray:
+        """Recorded periods (s), oldest first (a copy)."""
+        return self._ordered(self._periods)
+
+    @property
+    def computes(self) -> np.ndarray:
+        """Recorded compute times (s), oldest first (a copy)."""
+        return self._ordered(self._computes)
+
     def summary(self) -> TimingSummary:
         """Jitter (RMS and p99 of |period − nominal|) and compute-time percentiles."""
-        periods = self._periods.copy()
-        computes = self._computes.copy()
-        periods = periods[np.isfinite(periods)]
-        computes = computes[np.isfinite(computes)]
+        periods, computes = self.periods, self.computes
         if periods.size == 0:
             periods = np.full(1, self.period)
         if computes.size == 0:
