@@ -37,7 +37,6 @@ from cartesio_cli.ros.conversions import (
 )
 from cartesio_cli.ros.endpoints import POSE_KINDS
 from cartesio_cli.ros.tf import TfTree
-from cartesio_cli.runtime.runner import RealtimeRunner, TimingSummary
 from cartesio_cli.runtime.snapshot import Snapshot
 
 STATIC_QOS = QoSProfile(
@@ -216,7 +215,7 @@ class SnapshotPublisher:
 
     def _heartbeat(self, snapshot: Snapshot, stamp: Any) -> Heartbeat:
         runner = self.bridge.runner
-        timing = timing_summary(runner)
+        timing = runner.timing.summary()  # ring buffers: safe from this thread
         stats = runner.loop.stats
         msg = Heartbeat(
             tick=int(snapshot.tick),
@@ -252,13 +251,3 @@ class SnapshotPublisher:
 
 def _norm(values: Any) -> float:
     return float(np.linalg.norm(values))
-
-
-def timing_summary(runner: RealtimeRunner) -> TimingSummary:
-    """The runner's timing summary, read while the loop thread keeps appending to it."""
-    for _ in range(10):
-        try:
-            return runner.timing.summary()
-        except RuntimeError:  # "deque mutated during iteration": read again
-            continue
-    return runner.timing.summary()
