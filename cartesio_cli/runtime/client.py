@@ -155,14 +155,14 @@ class TaskProxy:
         state = self._state()
         if state.reference is None or state.velocity_reference is None:
             raise CartesioError(f"a {state.kind} task has no pose reference", task=self.name)
-        return state.reference, state.velocity_reference
+        return state.reference.copy(), state.velocity_reference.copy()
 
     def get_current_pose(self) -> pin.SE3:
         """The task's pose at the last published tick."""
         state = self._state()
         if state.pose is None:
             raise CartesioError(f"a {state.kind} task has no pose", task=self.name)
-        return state.pose
+        return state.pose.copy()  # the caller's to change: snapshots are shared
 
     def get_reference_posture(self) -> dict[str, float]:
         """Postural: the reference joint positions."""
@@ -193,11 +193,11 @@ class TaskProxy:
 
     def get_weight(self) -> np.ndarray:
         """Per-row weights."""
-        return self._state().weight
+        return self._state().weight.copy()
 
     def get_task_error(self) -> np.ndarray:
         """The task error at the last published tick."""
-        return self._state().error
+        return self._state().error.copy()
 
     def wait_reach(self, timeout: float) -> bool:
         """Wait until the task is ``online`` again; False after ``timeout`` seconds."""
@@ -250,7 +250,7 @@ class CartesianClient:
 
     def get_solution(self) -> np.ndarray:
         """The last joint velocities."""
-        return self._fresh_snapshot().v
+        return self._fresh_snapshot().v.copy()
 
     def get_state(self) -> Snapshot:
         """The latest snapshot."""
