@@ -195,8 +195,8 @@ class PickBox(Behaviour):
             pin.rpy.rpyToMatrix(0.0, 0.0, math.radians(self.turn)) @ start.rotation,
             start.translation,
         )
-        sim = robot.simulation
-        if sim is None:
+
+        def turn() -> None:
             reach_pose(
                 robot,
                 waist,
@@ -205,6 +205,10 @@ class PickBox(Behaviour):
                 tolerance=0.05,
                 orientation_tolerance=math.radians(2),
             )
+
+        sim = robot.simulation
+        if sim is None:
+            turn()
             return
         yaw0 = yaw(sim.base_pose())
         meter = WheelSlipMeter(sim, WHEELS, WHEEL_JOINTS, WHEEL_RADIUS)
@@ -216,14 +220,7 @@ class PickBox(Behaviour):
 
         stop = robot.every_tick(watch)
         try:
-            reach_pose(
-                robot,
-                waist,
-                goal,
-                self.turn_time,
-                tolerance=0.05,
-                orientation_tolerance=math.radians(2),
-            )
+            turn()
             hold(robot, 1.0)
         finally:
             stop()

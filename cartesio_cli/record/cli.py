@@ -92,7 +92,7 @@ def diff(
     ] = None,
 ) -> None:
     """Compare two recordings topic by topic; exit 1 if they differ beyond tolerance."""
-    from cartesio_cli.record.diff import DEFAULT_IGNORE, diff_bags, report_json
+    from cartesio_cli.record.diff import DEFAULT_IGNORE, diff_bags
 
     report = diff_bags(
         a,
@@ -102,6 +102,14 @@ def diff(
         only=topic or (),
         ignore=(*DEFAULT_IGNORE, *(ignore or ())),
     )
+    _gate(report, json_out)
+
+
+def _gate(report: object, json_out: Path | None = None) -> None:
+    """Print a diff report (and its JSON); exit 1 when the bags differ beyond tolerance."""
+    from cartesio_cli.record.diff import DiffReport, report_json
+
+    assert isinstance(report, DiffReport)
     _print_report(report)
     if json_out is not None:
         json_out.write_text(report_json(report))
@@ -142,10 +150,7 @@ def replay(
         result = run_replay(bag, target, stack=stack, backend=backend)
     console.print(f"replayed {result.ticks} ticks, {result.commands} commands → {result.path}")
     if check:
-        report = diff_bags(bag, target, tol=tol, topic_tol=_topic_tolerances(topic_tol))
-        _print_report(report)
-        if not report.ok:
-            raise typer.Exit(1)
+        _gate(diff_bags(bag, target, tol=tol, topic_tol=_topic_tolerances(topic_tol)))
 
 
 def plot(
