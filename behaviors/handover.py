@@ -41,12 +41,19 @@ from cartesio_cli.behave import (
 )
 from cartesio_cli.behave.measure import contact_force, tilt, yaw
 
-# task, distal link (carries the hand's contact block), side (+1 left, -1 right)
-HANDS = (("LeftHand", "left_wrist_yaw_link", 1.0), ("RightHand", "right_wrist_yaw_link", -1.0))
-BLOCK_CENTRE = np.array([0.012, 0.0, 0.0])  # contact block centre in the wrist yaw link
-BLOCK_HALF_WIDTH = 0.031  # m, half thickness of the block across the palm (link y)
-# The forearm's collision blocks (MuJoCo primitives) that may press on the box, per hand.
-FOREARM = ("elbow_link", "wrist_roll_link", "wrist_pitch_link", "wrist_yaw_link")
+# task, distal link (the hand), side (+1 left, -1 right)
+HANDS = (("LeftHand", "left_rubber_hand", 1.0), ("RightHand", "right_rubber_hand", -1.0))
+# Centre of the palm face in the hand frame, for the left hand (the right one mirrors y): the
+# inner face of the palm pad of robots/g1.yaml (`contact_pads`), the hull of the mitten.
+PALM = np.array([0.066, -0.048, 0.010])
+# The hand and forearm links whose collision geoms may press on the box.
+ARM_CONTACTS = (
+    "rubber_hand",
+    "elbow_link",
+    "wrist_roll_link",
+    "wrist_pitch_link",
+    "wrist_yaw_link",
+)
 
 
 class Handover(Behaviour):
@@ -61,10 +68,11 @@ class Handover(Behaviour):
     reach = 0.45  # m, farthest box centre from the torso (horizontal) the arms can grasp
     crouch = 0.0  # m the CoM is lowered (knees bent) to reach down to the box
     clearance = 0.04  # m between the hands and the box faces while approaching
-    forearm_pitch = 45.0  # deg the forearms point down from horizontal at the grasp
-    grasp_height = 0.0  # m of the hand blocks above the box centre
-    squeeze = 0.025  # m the hands are commanded inside each face
-    chest = 0.88  # m, world height of the hands once lifted ("chest level")
+    forearm_pitch = 30.0  # deg the forearms point down from horizontal at the grasp
+    grasp_height = 0.0  # m of the palms above the box centre
+    grasp_forward = 0.02  # m of the palms ahead of the box centre
+    squeeze = 0.03  # m the hands are commanded inside each face
+    chest = 0.92  # m, world height of the hands once lifted ("chest level")
     turn = 45.0  # deg of torso yaw (positive: to the robot's left)
     turn_time = 4.0  # s
     min_lift = 0.15  # m the box bottom must rise above the table (acceptance)
@@ -106,13 +114,16 @@ class Handover(Behaviour):
     def _hand_targets(self, robot: Robot, inward: float, dz: float) -> dict[str, pin.SE3]:
         """World poses of both wrists with their blocks ``inward`` m inside the side faces."""
         pose = robot.object_pose(self.box)
-        offset = robot.object_size(self.box)[1] / 2 + BLOCK_HALF_WIDTH - inward
+        offset = robot.object_size(self.box)[1] / 2 - inward
         rotation = self._hand_rotation()
         targets = {}
         for task, _, side in HANDS:
-            block = pose.translation + pose.rotation @ np.array([0.0, side * offset, 0.0])
-            block[2] += dz
-            targets[task] = pin.SE3(rotation, block - rotation @ BLOCK_CENTRE)
+            palm = pose.translation + pose.rotation @ np.array(
+                [self.grasp_forward, side * offset, 0.0]
+            )
+            palm[2] += dz
+            in_hand = PALM * [1.0, side, 1.0]
+            targets[task] = pin.SE3(rotation, palm - rotation @ in_hand)
         return targets
 
     def _lower_com(self, robot: Robot) -> None:
@@ -121,13 +132,19 @@ class Handover(Behaviour):
         low = pin.SE3(now.rotation, now.translation - [0.0, 0.0, self.crouch])
         reach_pose(robot, com, low, 1.5, tolerance=0.02, timeout=1.0)
 
-    def _hands_mean(self, robot: Robot) -> np.ndarray:
-        return np.mean([robot.frame_pose(link).translation for _, link, _ in HANDS], axis=0)
+    def _hands_mean(self, robot: Robot, measured: bool = False) -> np.ndarray:
+        """Mean hand position: the IK model's, or ``measured`` in the simulation."""
+        sim = robot.simulation if measured else None
+        pose = robot.frame_pose if sim is None else sim.body_pose
+        return np.mean([pose(link).translation for _, link, _ in HANDS], axis=0)
+
+    def _box_below_hands(self, robot: Robot) -> float:
+        box = float(robot.object_pose(self.box).translation[2])
+        return float(self._hands_mean(robot, measured=True)[2]) - box
 
     def _slip(self, robot: Robot) -> float:
-        """How far the box has slid down between the hands since the squeeze (m)."""
-        below = self._hands_mean(robot)[2] - float(robot.object_pose(self.box).translation[2])
-        return float(below - self._grip)
+        """How far the box has slid down between the (measured) hands since the squeeze (m)."""
+        return self._box_below_hands(robot) - self._grip
 
     def _check_held(self, robot: Robot, where: str) -> None:
         if robot.simulation is None:
@@ -165,7 +182,7 @@ class Handover(Behaviour):
 
             def pressing() -> bool:
                 for link in forces:
-                    forces[link] = _forearm_force(sim, link, self.box)
+                    forces[link] = _hand_force(sim, link, self.box)
                 return min(forces.values()) > self.squeeze_force
 
             wait_for(
@@ -176,8 +193,7 @@ class Handover(Behaviour):
             )
             hold(robot, 0.3)
             self.metrics["squeeze force (N)"] = round(min(forces.values()), 1)
-        box_z = float(robot.object_pose(self.box).translation[2])
-        self._grip = float(self._hands_mean(robot)[2]) - box_z
+        self._grip = self._box_below_hands(robot)
 
     def do_lift_box(self, robot: Robot) -> None:
         up = self.chest - float(self._hands_mean(robot)[2])
@@ -198,13 +214,23 @@ class Handover(Behaviour):
             self._check_held(robot, "while lifting")
 
     def do_switch_base(self, robot: Robot) -> None:
+        # A jump is the hands moving in the frame their tasks hold them in: the world before
+        # the switch, the torso after (the torso itself sways with the stabilizer's CoM).
         speeds: list[float] = []
-        last = [self._hands_mean(robot)]
+        frame = ["world"]
         tick = 1.0 / self.rate
 
+        def in_frame() -> np.ndarray:
+            base = pin.SE3.Identity() if frame[0] == "world" else robot.frame_pose(frame[0])
+            return np.array(
+                [(base.actInv(robot.frame_pose(link))).translation for _, link, _ in HANDS]
+            )
+
+        last = [in_frame()]
+
         def watch() -> None:
-            now = self._hands_mean(robot)
-            speeds.append(float(np.linalg.norm(now - last[0])) / tick)
+            now = in_frame()
+            speeds.append(float(np.max(np.linalg.norm(now - last[0], axis=1))) / tick)
             last[0] = now
 
         stop = robot.every_tick(watch)
@@ -213,6 +239,8 @@ class Handover(Behaviour):
             before = len(speeds)
             for task, _, _ in HANDS:
                 change_base_link(robot, task, self.torso)
+            frame[0] = self.torso
+            last[0] = in_frame()
             hold(robot, 0.2)
         finally:
             stop()
@@ -223,7 +251,7 @@ class Handover(Behaviour):
         if peak_after > 2.0 * peak_before + 0.005:
             raise BehaviourError(
                 f"the hands jumped at the base-link switch: {peak_after * 1e3:.1f} mm/s after,"
-                f" {peak_before * 1e3:.1f} mm/s before"
+                f" {peak_before * 1e3:.1f} mm/s before (in their tasks' base frames)"
             )
 
     def do_turn_torso(self, robot: Robot) -> None:
@@ -271,7 +299,7 @@ class Handover(Behaviour):
             raise BehaviourError(f"the robot is not upright (pelvis tilt {base_tilt:.1f}°)")
 
 
-def _forearm_force(sim: Any, hand: str, box: str) -> float:
-    """Norm of the contact force between the box and the forearm carrying ``hand`` (N)."""
+def _hand_force(sim: Any, hand: str, box: str) -> float:
+    """Norm of the contact force between the box and ``hand`` with its forearm (N)."""
     side = hand.split("_", 1)[0]
-    return sum(contact_force(sim, f"{side}_{link}", box) for link in FOREARM)
+    return sum(contact_force(sim, f"{side}_{link}", box) for link in ARM_CONTACTS)

@@ -27,16 +27,16 @@ Com:
   lambda: 0.05
   weight: 1.0
 
-# The hands' contact blocks are on the wrist yaw links (the rubber hand meshes do not collide).
+# The hands hold the box with their palm pads (robots/g1.yaml, contact_pads).
 LeftHand:
   type: Cartesian
-  distal_link: left_wrist_yaw_link
+  distal_link: left_rubber_hand
   lambda: 0.1
   weight: [1.0, 1.0, 1.0, 0.2, 0.2, 0.2]
 
 RightHand:
   type: Cartesian
-  distal_link: right_wrist_yaw_link
+  distal_link: right_rubber_hand
   lambda: 0.1
   weight: [1.0, 1.0, 1.0, 0.2, 0.2, 0.2]
 
@@ -68,8 +68,9 @@ feedback:
       - {link: left_ankle_roll_link, sole_depth: 0.035}
       - {link: right_ankle_roll_link, sole_depth: 0.035}
     com_task: Com
-    gain: 1.5
-    leak: 0.5
+    gain: 2.0
+    leak: 0.2
+    washout: 1.0
     max_offset: 0.04
     enabled: true
 

@@ -331,3 +331,62 @@ def test_object_poses_come_from_the_declared_scene_without_a_simulator() -> None
     assert robot.object_size("cube") == (0.1, 0.2, 0.3)
     with pytest.raises(CartesioError, match="unknown scene object 'cub'"):
         robot.object_pose("cub")
+
+
+def test_behave_realtime_runs_the_loop_at_wall_clock_rate_and_records_its_timing(
+    tmp_path: Path,
+) -> None:
+    from cartesio_cli.record import topics
+    from cartesio_cli.record.bag import Bag
+
+    bag_path = tmp_path / "nod-rt"
+    path = str(write_behaviour(tmp_path, 0.02))
+    args = ["behave", path, "--backend", "kinematic", "--realtime", "--record", str(bag_path)]
+    result = CliRunner().invoke(cli_app(), args)
+    assert result.exit_code == 0, result.output
+    assert "Nod succeeded" in result.output and "real time" in result.output
+    output = " ".join(result.output.split())  # rich wraps long lines
+    match = re.search(r"period ([\d.]+) ms \(nominal 4\.000\), jitter RMS ([\d.]+) ms", output)
+    assert match, output
+    with Bag(bag_path) as bag:
+        timing = [m for _, _, m in bag.messages([topics.TIMING])]
+        commands = [m for _, _, m in bag.messages([topics.COMMANDS])]
+    periods = np.array([m.period for m in timing[1:]])
+    # paced to the wall clock at the behaviour's 250 Hz (offline runs record periods of 0)
+    assert len(timing) > 100 and abs(float(np.median(periods)) - 0.004) < 0.0005
+    # the behaviour's calls reached the loop as recorded commands
+    assert commands and {(m.source, m.method) for m in commands} == {("behaviour", "set_waypoints")}
+    with pytest.raises(CartesioError, match="--video renders offline runs only"):
+        behave(Path(path), backend="mujoco", realtime=True, video=tmp_path / "x.mp4")
+
+
+def test_behave_realtime_publishes_the_task_links_a_behaviour_reads(tmp_path: Path) -> None:
+    """Without a recorder too, the threaded loop's snapshots carry the tasks' link poses."""
+    stack = Path(__file__).resolve().parents[1] / "stacks" / "panda.yaml"
+    path = tmp_path / "look.py"
+    path.write_text(
+        textwrap.dedent(
+            f"""
+            from cartesio_cli.behave import Behaviour, BehaviourError, State, hold
+
+            class Look(Behaviour):
+                stack = "{stack}"
+                rate = 250.0
+                look = State(initial=True)
+                done = State(final=True)
+                failed = State(final=True)
+                succeeded = look.to(done)
+                aborted = failed.from_.any()
+
+                def do_look(self, robot):
+                    hold(robot, 0.1)
+                    tcp = robot.frame_pose("panda_hand_tcp")  # a task link, base not world
+                    if not 0.2 < tcp.translation[2] < 1.2:
+                        raise BehaviourError(f"tcp at {{tcp.translation}}")
+            """
+        )
+    )
+    args = ["behave", str(path), "--backend", "kinematic", "--realtime", "--no-record"]
+    result = CliRunner().invoke(cli_app(), args)
+    assert result.exit_code == 0, result.output
+    assert "Look succeeded" in result.output

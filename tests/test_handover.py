@@ -61,11 +61,6 @@ def test_a_box_out_of_reach_fails_at_once_with_a_clear_message(tmp_path: Path) -
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="MuJoCo grasp not yet tuned: the box slides/pivots out of the forearm blocks "
-    "during the lift (see docs/handover.md, status)",
-)
 def test_handover_in_mujoco_holds_the_box_by_friction() -> None:
     pytest.importorskip("mujoco")
     cls = load_behaviour(BEHAVIOUR)

@@ -347,3 +347,51 @@ def test_box_rests_on_ground_deterministically() -> None:
     assert np.linalg.norm(data.cvel[body]) < 1e-3
     assert "box" in _floor_contact_bodies(model, data)
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+# --------------------------------------------------------------------------- pads, cone, solimp
+
+
+def test_contact_pads_friction_cone_and_solimp_reach_the_model() -> None:
+    srdf = REPO / "robots" / "g1.srdf"
+    home = _srdf_home(srdf, "home") if srdf.exists() else G1_FALLBACK_HOME
+    section = dict(yaml.safe_load((REPO / "robots" / "g1.yaml").read_text())["mujoco"])
+    section["contact"] = {**section["contact"], "solimp": [0.8, 0.9, 0.002]}
+    section["contact_pads"] = [
+        {"link": "left_rubber_hand", "size": [0.06, 0.03, 0.05], "pos": [0.06, -0.015, 0.01]},
+        {"link": "right_rubber_hand", "shape": "sphere", "size": [0.02], "friction": 2.0},
+    ]
+    options = MujocoOptions.from_dict(section)
+    model = build_scene(_erd("g1_description/urdf/g1_29dof_rev_1_0.urdf"), True, home, options)
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert model.opt.impratio == pytest.approx(section["impratio"])
+    left = model.geom("left_rubber_hand_pad0")
+    assert model.body(left.bodyid[0]).name == "left_rubber_hand"
+    np.testing.assert_allclose(left.size, [0.06, 0.03, 0.05])
+    np.testing.assert_allclose(left.pos, [0.06, -0.015, 0.01])
+    assert left.contype[0] != 0 and left.conaffinity[0] != 0  # collides with the world
+    np.testing.assert_allclose(left.solimp, [0.8, 0.9, 0.002, 0.5, 2.0])  # MuJoCo's 5 terms
+    right = model.geom("right_rubber_hand_pad1")
+    assert right.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
+    assert right.friction[0] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize(
+    ("pad", "message"),
+    [
+        ({"link": "hand", "shape": "cone", "size": [0.1]}, "contact_pads\\[0\\].shape"),
+        ({"link": "hand"}, "needs 'link' and 'size'"),
+        ({"link": "hand", "size": [0.1, 0.1]}, "contact_pads\\[0\\].size"),
+        ({"link": "hand", "size": [0.1, 0.0, 0.1]}, "positive sizes"),
+        ({"link": "hand", "size": [0.1, 0.1, 0.1], "rpy": [0, 0]}, "contact_pads\\[0\\].rpy"),
+    ],
+)
+def test_contact_pad_errors_name_the_key(pad: dict[str, Any], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        MujocoOptions.from_dict({"contact_pads": [pad]})
+
+
+def test_a_pad_on_an_unknown_link_fails_at_build() -> None:
+    options = MujocoOptions.from_dict({"contact_pads": [{"link": "palm", "size": [0.1, 0.1, 0.1]}]})
+    with pytest.raises(ValueError, match="contact_pads\\[0\\].link.*'palm'"):
+        build_scene(_erd("panda_description/urdf/panda.urdf"), False, PANDA_HOME, options)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 from conftest import ROOT, robot
 
 from cartesio_cli.errors import CartesioError
@@ -106,3 +107,36 @@ def test_package_uri_resolution_errors_name_the_package() -> None:
         resolve_uri("package://no_such_pkg/x.urdf")
     with pytest.raises(CartesioError, match="file not found"):
         RobotConfig.from_dict({"urdf": str(ROOT / "missing.urdf")})
+
+
+def test_extra_frames_put_g1_soles_on_the_floor() -> None:
+    r = robot("g1")
+    r.update(r.q_home)
+    for side in ("left", "right"):
+        sole = r.frame_pose(f"{side}_sole")
+        ankle = r.frame_pose(f"{side}_ankle_roll_link")
+        assert sole.translation[2] == pytest.approx(0.0, abs=1e-9)  # ground_frames
+        np.testing.assert_allclose(ankle.actInv(sole).translation, [0.0, 0.0, -0.035], atol=1e-12)
+        # An added frame moves as a point of its parent link: v_sole = v_ankle + ω × r.
+        j_sole = r.jacobian(r.frame_id(f"{side}_sole"), -1)
+        j_ankle = r.jacobian(r.frame_id(f"{side}_ankle_roll_link"), -1)
+        lever = sole.translation - ankle.translation
+        np.testing.assert_allclose(
+            j_sole[:3], j_ankle[:3] - np.cross(lever, j_ankle[3:].T).T, atol=1e-12
+        )
+        np.testing.assert_allclose(j_sole[3:], j_ankle[3:], atol=1e-12)
+
+
+def test_extra_frame_errors_name_the_frame(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    data = yaml.safe_load((ROOT / "robots" / "g1.yaml").read_text())
+    data["srdf"] = str(ROOT / "robots" / "g1.srdf")
+    for frames, message in (
+        ({"toe": {"parent": "left_ankle_rol_link"}}, "left_ankle_roll_link"),
+        ({"toe": {"xyz": [0, 0, 0]}}, "frames.toe"),
+        ({"toe": {"parent": "pelvis", "xyz": [0, 0]}}, "xyz: expected 3 numbers"),
+        ({"pelvis": {"parent": "torso_link"}}, "frame 'pelvis' already exists"),
+    ):
+        path = tmp_path / "g1.yaml"
+        path.write_text(yaml.safe_dump({**data, "frames": frames, "ground_frames": []}))
+        with pytest.raises(CartesioError, match=message):
+            RobotModel(RobotConfig.load(path))

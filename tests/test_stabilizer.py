@@ -51,30 +51,52 @@ def _kinematic_stabilizer():  # type: ignore[no-untyped-def]
     return session, session.loop.modules[0]
 
 
+def _hold_cop(stabilizer, cop: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+    stabilizer.measure = lambda state, model: (cop.copy(), 300.0)
+
+
 def test_admittance_law_moves_the_com_with_the_cop_error_and_leaks_back() -> None:
     session, stabilizer = _kinematic_stabilizer()
     ci, dt = session.controller, session.loop.dt
     robot = session.robot
     ref = robot.com()[:2]
+    K, tau, T = stabilizer.gain, stabilizer.leak, stabilizer.washout
     # A measured CoP 2 cm to the left of the reference, held for 0.1 s.
-    stabilizer.measure = lambda state, model: (ref + [0.0, 0.02], 300.0)  # type: ignore[method-assign]
+    _hold_cop(stabilizer, ref + [0.0, 0.02])
     state = RobotState(0.0, robot.q, robot.v, {"x": np.zeros(3)})
     for _ in range(100):
         stabilizer.update(ci, state, dt)
-    expected = 0.5 * 1.5 * 0.02 * (1 - np.exp(-0.1 / 0.5))  # dδ/dt = K e − δ/τ
-    assert stabilizer.offset[1] == pytest.approx(expected, rel=0.02)
+    # dδ/dt = K e exp(−t/T) − δ/τ  (a step e through the washout), from δ(0) = 0
+    t = 0.1
+    expected = K * 0.02 * (np.exp(-t / T) - np.exp(-t / tau)) / (1 / tau - 1 / T)
+    assert stabilizer.offset[1] == pytest.approx(expected, rel=0.03)  # + the CoP filter lag
     assert abs(stabilizer.offset[0]) < 1e-12
     np.testing.assert_allclose(ci.get_task("Com").task.reference_offset[:2], stabilizer.offset)
-    # Error gone: the offset leaks back with time constant τ.
-    stabilizer.measure = lambda state, model: (ref.copy(), 300.0)  # type: ignore[method-assign]
-    for _ in range(1000):
+    # Error gone: the offset returns to zero (leak τ, washout T).
+    _hold_cop(stabilizer, ref)
+    for _ in range(8000):
         stabilizer.update(ci, state, dt)
-    assert abs(stabilizer.offset[1]) < expected * np.exp(-1.0 / 0.5) * 1.2  # + the CoP filter lag
+    assert np.linalg.norm(stabilizer.offset) < 0.01 * expected
     # Saturation at max_offset.
-    stabilizer.measure = lambda state, model: (ref + [0.0, 1.0], 300.0)  # type: ignore[method-assign]
-    for _ in range(2000):
+    _hold_cop(stabilizer, ref + [0.0, 1.0])
+    for _ in range(200):
         stabilizer.update(ci, state, dt)
     assert np.linalg.norm(stabilizer.offset) == pytest.approx(stabilizer.max_offset)
+
+
+def test_a_steady_cop_error_leaves_no_steady_com_shift() -> None:
+    """Servo sag or a carried load shift the CoP for good: the washout must not chase it
+    (a CoM moved towards a steady error moves the CoP further: positive feedback)."""
+    session, stabilizer = _kinematic_stabilizer()
+    ci, dt, robot = session.controller, session.loop.dt, session.robot
+    _hold_cop(stabilizer, robot.com()[:2] + [0.02, -0.01])
+    state = RobotState(0.0, robot.q, robot.v, {"x": np.zeros(3)})
+    peak = 0.0
+    for _ in range(10000):
+        stabilizer.update(ci, state, dt)
+        peak = max(peak, float(np.linalg.norm(stabilizer.offset)))
+    assert peak > 0.005  # it did respond to the onset
+    assert np.linalg.norm(stabilizer.offset) < 0.01 * peak
 
 
 def test_it_is_switched_at_run_time_by_command_and_checks_its_options() -> None:
@@ -90,12 +112,15 @@ def test_it_is_switched_at_run_time_by_command_and_checks_its_options() -> None:
     problem.feedback = [{"type": "Stabilizer", "feet": [{"link": "left_foot"}]}]
     with pytest.raises(CartesioError, match="left_foot"):
         Session.build(problem)
+    problem.feedback = [{"type": "Stabilizer", "feet": FEET, "washout": 0.0}]
+    with pytest.raises(CartesioError, match="washout must be a positive number"):
+        Session.build(problem)
     problem.feedback = [{"type": "Stabiliser"}]
     with pytest.raises(CartesioError, match="did you mean 'Stabilizer'"):
         Session.build(problem)
 
 
-def _push(force: float, stabilized: bool) -> tuple[float, float, float]:
+def _push(force: float, stabilized: bool, duration: float = 2.5) -> tuple[float, float, float]:
     """Peak CoP excursion (m) after a 0.1 s lateral push, worst tilt (deg), final height."""
     problem = load_problem(ROOT / "stacks" / "g1.yaml")
     problem.targets = {}
@@ -105,7 +130,7 @@ def _push(force: float, stabilized: bool) -> tuple[float, float, float]:
     stabilizer = loop.modules[0]
     pelvis = mujoco.mj_name2id(backend.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")  # type: ignore[attr-defined]
     cops, tilt = [], 0.0
-    for k in range(2500):
+    for k in range(round(duration / loop.dt)):
         t = k * loop.dt
         backend.data.xfrc_applied[pelvis, :3] = [0.0, force, 0.0] if 1.0 <= t < 1.1 else 0.0  # type: ignore[attr-defined]
         loop.tick()
@@ -115,13 +140,14 @@ def _push(force: float, stabilized: bool) -> tuple[float, float, float]:
             tilt = max(tilt, float(np.degrees(np.arccos(z[2]))))
     y = np.array(cops)[:, 1]
     rest = y[900:1000].mean()
-    return float(np.max(y[1000:] - rest)), tilt, float(backend.base_pose().translation[2])  # type: ignore[attr-defined]
+    return float(np.max(y[1000:3000] - rest)), tilt, float(backend.base_pose().translation[2])  # type: ignore[attr-defined]
 
 
 @pytest.mark.slow
 def test_the_stabilizer_reduces_the_cop_excursion_of_a_push() -> None:
     off, tilt_off, _ = _push(80.0, stabilized=False)
-    on, tilt_on, height_on = _push(80.0, stabilized=True)
+    # 8 s: the stabilized robot must also stay standing long after the push
+    on, tilt_on, height_on = _push(80.0, stabilized=True, duration=8.0)
     print(f"peak CoP excursion: {off * 1e3:.1f} mm without, {on * 1e3:.1f} mm with the stabilizer")
     assert on < 0.8 * off
     assert tilt_on < 10.0 and height_on > 0.7  # upright

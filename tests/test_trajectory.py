@@ -352,3 +352,18 @@ def test_check_limits_reports_violations() -> None:
         assert violation.limit_name in str(violation)
     with pytest.raises(ValueError, match="limits"):
         WaypointTrajectory(WAYPOINTS, START, START_TIME).check_limits()
+
+
+def test_limit_check_derivatives_match_the_sampled_trajectory() -> None:
+    """check_limits evaluates whole segments at once: same twists and accelerations as
+    sample() and a finite difference of it, at every checked time."""
+    trajectory = WaypointTrajectory(WAYPOINTS, START, START_TIME, MotionLimits())
+    h = 1e-6
+    for segment in trajectory._segments:
+        times, (v, w, a, alpha) = trajectory._segment_derivatives(segment, 50)
+        for k in range(1, len(times) - 1):  # the knots belong to either segment
+            t = float(times[k])
+            twist = trajectory.sample(t)[1]
+            np.testing.assert_allclose(np.r_[v[k], w[k]], twist, atol=1e-9)
+            slope = (trajectory.sample(t + h)[1] - trajectory.sample(t - h)[1]) / (2 * h)
+            np.testing.assert_allclose(np.r_[a[k], alpha[k]], slope, atol=2e-4)

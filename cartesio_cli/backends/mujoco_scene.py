@@ -43,6 +43,7 @@ __all__ = [
     "HOME_KEY",
     "CollisionOptions",
     "CollisionRule",
+    "ContactPad",
     "ContactParams",
     "GainGroup",
     "MujocoOptions",
@@ -73,6 +74,11 @@ PRIMITIVE_SHAPES = {
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+}
+PAD_SIZES = {"box": 3, "sphere": 1, "capsule": 2, "cylinder": 2}  # MuJoCo size terms per shape
+CONES = {
+    "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
+    "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
 }
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -222,7 +228,10 @@ class ContactParams:
         if "solref" in m:
             s = _as_vector("contact.solref", m["solref"], (2,))
             solref = (s[0], s[1])
-        solimp = _as_vector("contact.solimp", m["solimp"], (3, 5)) if "solimp" in m else base.solimp
+        solimp = base.solimp
+        if "solimp" in m:
+            # MuJoCo's solimp has 5 terms; 3 given keep its defaults for midpoint and power
+            solimp = (*_as_vector("contact.solimp", m["solimp"], (3, 5)), 0.5, 2.0)[:5]
         condim = m.get("condim", base.condim)
         if condim not in (1, 3, 4, 6) or isinstance(condim, bool):
             raise _fail("contact.condim", "1, 3, 4 or 6", condim)
@@ -298,6 +307,46 @@ class CollisionOptions:
 
 
 @dataclass(frozen=True)
+class ContactPad:
+    """A primitive collision geom added to a link, e.g. a palm pad on a hand without one.
+
+    ``size`` follows MuJoCo (half extents for a box, radius [and half length] for spheres,
+    capsules and cylinders); ``pos``/``rpy`` place it in the link frame. ``friction`` (the
+    sliding coefficient) overrides ``contact.friction[0]`` for this pad.
+    """
+
+    link: str
+    shape: str = "box"
+    size: tuple[float, ...] = (0.01, 0.01, 0.01)
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    friction: float | None = None
+
+    @classmethod
+    def from_dict(cls, d: object, key: str) -> ContactPad:
+        """Parse ``{link, shape: box|sphere|capsule|cylinder, size, pos, rpy, friction}``."""
+        m = _as_mapping(key, d, ("link", "shape", "size", "pos", "rpy", "friction"))
+        if "link" not in m or "size" not in m:
+            raise ValueError(f"mujoco option '{key}' needs 'link' and 'size'")
+        shape = _as_choice(f"{key}.shape", m.get("shape", "box"), PAD_SIZES)
+        sizes = PAD_SIZES[shape]
+        size = _as_vector(f"{key}.size", m["size"], (sizes,))
+        if min(size) <= 0:
+            raise _fail(f"{key}.size", "positive sizes", m["size"])
+        pos = _as_vector(f"{key}.pos", m.get("pos", [0.0, 0.0, 0.0]), (3,))
+        rpy = _as_vector(f"{key}.rpy", m.get("rpy", [0.0, 0.0, 0.0]), (3,))
+        friction = m.get("friction")
+        return cls(
+            link=_as_str(f"{key}.link", m["link"]),
+            shape=shape,
+            size=size,
+            pos=(pos[0], pos[1], pos[2]),
+            quat=_rpy_to_quat(rpy[0], rpy[1], rpy[2]),
+            friction=None if friction is None else _as_float(f"{key}.friction", friction),
+        )
+
+
+@dataclass(frozen=True)
 class MujocoOptions:
     """Simulation options, read from the ``mujoco:`` section of a robot YAML file.
 
@@ -315,7 +364,13 @@ class MujocoOptions:
         wheel_radius: 0.124        # if set, wheel collision = cylinder along the joint axis
         wheel_width: 0.03
         contact: {friction: [1.0, 0.005, 0.0001], solref: [0.02, 1], solimp: [0.9, 0.95, 0.001],
-                  condim: 3}
+                  condim: 3}       # solimp: 3 or 5 terms
+        cone: pyramidal            # friction cone: pyramidal | elliptic
+        impratio: 1.0              # frictional-to-normal impedance ratio (> 1: less slip;
+                                   # MuJoCo advises it with the elliptic cone)
+        contact_pads:              # primitive collision geoms added to links (link frame)
+          - {link: left_hand, shape: box, size: [0.06, 0.01, 0.05], pos: [0.06, -0.04, 0],
+             rpy: [0, 0, 0], friction: 1.2}
         collision: mesh            # or {default: none, self_collision: false,
                                    #     primitive_shape: box,
                                    #     links: [{links: ["wheel_.*"], mode: mesh}]}
@@ -340,7 +395,10 @@ class MujocoOptions:
     wheel_radius: float | None = None
     wheel_width: float = 0.03
     contact: ContactParams = field(default_factory=ContactParams)
+    cone: str = "pyramidal"
+    impratio: float = 1.0
     collision: CollisionOptions = field(default_factory=CollisionOptions)
+    contact_pads: tuple[ContactPad, ...] = ()
     foot_sensors: tuple[str, ...] = ()
     wrist_sensors: tuple[str, ...] = ()
     imu_link: str | None = None
@@ -375,6 +433,12 @@ def _parse_gain_list(value: object) -> tuple[GainGroup, ...]:
     return tuple(GainGroup.from_dict(g, f"gains[{i}]") for i, g in enumerate(value))
 
 
+def _parse_pad_list(value: object) -> tuple[ContactPad, ...]:
+    if not isinstance(value, list):
+        raise _fail("contact_pads", "a list of {link, shape, size, pos, rpy}", value)
+    return tuple(ContactPad.from_dict(p, f"contact_pads[{i}]") for i, p in enumerate(value))
+
+
 def _option_parsers() -> dict[str, Any]:
     return {
         "timestep": lambda v: _as_float("timestep", v, positive=True),
@@ -388,7 +452,10 @@ def _option_parsers() -> dict[str, Any]:
         "wheel_radius": lambda v: _as_float("wheel_radius", v, positive=True),
         "wheel_width": lambda v: _as_float("wheel_width", v, positive=True),
         "contact": ContactParams.from_dict,
+        "cone": lambda v: _as_choice("cone", v, CONES),
+        "impratio": lambda v: _as_float("impratio", v, positive=True),
         "collision": CollisionOptions.from_value,
+        "contact_pads": _parse_pad_list,
         "foot_sensors": lambda v: _as_str_list("foot_sensors", v),
         "wrist_sensors": lambda v: _as_str_list("wrist_sensors", v),
         "imu_link": lambda v: _as_str("imu_link", v),
@@ -667,6 +734,23 @@ def _simplify_collisions(spec: Any, options: MujocoOptions) -> None:
             _add_primitive(body, geom, options)
         else:
             _set_contact(geom, options, visual_group=options.visual_meshes)
+
+
+def _add_contact_pads(spec: Any, options: MujocoOptions) -> None:
+    """Add the ``contact_pads`` geoms (robot collision geoms, drawn translucent green)."""
+    for i, pad in enumerate(options.contact_pads):
+        body = _require_body(spec, pad.link, f"contact_pads[{i}].link")
+        geom = body.add_geom(
+            name=f"{pad.link}_pad{i}",
+            type=PRIMITIVE_SHAPES[pad.shape],
+            size=[*pad.size, *[0.0] * (3 - len(pad.size))],
+            pos=list(pad.pos),
+            quat=list(pad.quat),
+            rgba=[0.3, 0.8, 0.4, 0.6],
+        )
+        _set_contact(geom, options, visual_group=False)
+        if pad.friction is not None:
+            geom.friction = [pad.friction, *options.contact.friction[1:]]
 
 
 def _quat_z_to(axis: Sequence[float]) -> list[float]:
@@ -960,6 +1044,8 @@ def build_scene(
     spec.compiler.fitaabb = True
     spec.option.timestep = options.timestep
     spec.option.integrator = INTEGRATORS[options.integrator]
+    spec.option.cone = CONES[options.cone]
+    spec.option.impratio = options.impratio
     root = spec.worldbody.first_body()
     if root is None:
         raise ValueError(f"{urdf_path}: no link attached to the world")
@@ -973,6 +1059,7 @@ def build_scene(
         _add_gravity_compensation(spec)
     _simplify_collisions(spec, options)
     _add_wheel_cylinders(spec, options)
+    _add_contact_pads(spec, options)
     _add_sensors(spec, options)
     _add_world(spec, options)
     _add_objects(spec, objects, options)

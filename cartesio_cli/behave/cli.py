@@ -50,26 +50,44 @@ def behave(
         ),
     ] = None,
     no_record: Annotated[bool, typer.Option("--no-record", help="Do not record the run.")] = False,
+    realtime: Annotated[
+        bool,
+        typer.Option(
+            "--realtime",
+            help="Run the loop in its own thread at wall-clock rate (timing, as on a robot); "
+            "the behaviour then commands it as a client, without ground-truth checks.",
+        ),
+    ] = False,
 ) -> None:
     """Run a behaviour (a state machine) against a backend, or a running server."""
     cls = load_behaviour(file)
     behaviour = cls()
     session: Any = None
+    runner: Any = None
     listeners: list[Listener] = []
     if connect:
-        if video is not None or record is not None:
-            raise CartesioError("--video and --record need an in-process run (not --connect)")
+        if video is not None or record is not None or realtime:
+            raise CartesioError(
+                "--video, --record and --realtime need an in-process run (not --connect)"
+            )
         no_record = True  # the server records its own run
         robot: Any = connect_robot(load_problem(behaviour_stack(cls, file)).scene)
         where = "the running server"
     else:
+        if realtime and video is not None:
+            raise CartesioError("--video renders offline runs only (drop --realtime)")
         session, robot = open_session(cls, file, backend, rate, video)
         where = f"the {backend} backend at {rate or cls.rate:g} Hz"
+        if realtime:
+            runner, robot = _threaded(session, cls, file)
+            where += ", real time"
         if not no_record:
             from cartesio_cli.record.recorder import default_bag_path
 
             record = record or default_bag_path(file)
-            listeners.append(_recorder(session, record, cls.__name__))
+            listeners.append(_recorder(session, record, cls.__name__, runner))
+        if runner is not None:
+            runner.start()
     summary = (cls.__doc__ or "").strip().splitlines()
     console.print(f"[bold]{cls.__name__}[/] on {where}" + (f": {summary[0]}" if summary else ""))
     try:
@@ -78,21 +96,53 @@ def behave(
                 behaviour, robot, [progress.on_transition, *listeners], on_state=progress.on_state
             )
     finally:
+        if runner is not None:
+            runner.stop()
         if session is not None:
             session.close()
         close = getattr(getattr(robot, "client", None), "close", None)
         if connect and close is not None:
             close()
     _summary(result, video, record)
+    if runner is not None:
+        _timing(runner)
     if not result.success:
         raise typer.Exit(1)
 
 
-def _recorder(session: Any, path: Path, machine: str) -> Listener:
+def _threaded(session: Any, cls: type, file: Path) -> tuple[Any, Any]:
+    """A realtime runner for the session and the client robot the behaviour drives."""
+    from cartesio_cli.behave.robot import ClientRobot
+    from cartesio_cli.record.recorder import task_frames
+    from cartesio_cli.runtime.client import CartesianClient, LocalTransport
+    from cartesio_cli.runtime.runner import RealtimeRunner
+
+    # the snapshots carry the task links' poses: the behaviour reads them (frame_pose)
+    runner = RealtimeRunner(session.loop, frames=task_frames(session.loop))
+    scene = load_problem(behaviour_stack(cls, file)).scene
+    client = CartesianClient(LocalTransport(runner, source="behaviour"))
+    return runner, ClientRobot(client, scene)
+
+
+def _timing(runner: Any) -> None:
+    """The loop's wall-clock timing (the CartesI/O paper's Fig. 2 numbers)."""
+    t = runner.timing.summary()
+    nominal = runner.loop.dt * 1e3
+    console.print(
+        f"loop timing over {t.ticks} ticks: period {t.period_mean * 1e3:.3f} ms (nominal "
+        f"{nominal:.3f}), jitter RMS {t.jitter_rms * 1e3:.3f} ms, p99 {t.jitter_p99 * 1e3:.3f} ms;"
+        f" compute p50 {t.compute_p50 * 1e3:.3f} ms, p99 {t.compute_p99 * 1e3:.3f} ms, max "
+        f"{t.compute_max * 1e3:.2f} ms; {t.overruns} overruns"
+    )
+    if runner.error is not None:
+        console.print(f"[bold red]the control loop stopped:[/] {runner.error}")
+
+
+def _recorder(session: Any, path: Path, machine: str, runner: Any = None) -> Listener:
     """Record the session to a bag; the returned listener records every transition."""
     from cartesio_cli.record.recorder import attach_recorder
 
-    recorder = attach_recorder(session, path)
+    recorder = attach_recorder(session, path, runner=runner)
 
     def on_transition(t: Transition) -> None:
         recorder.record_transition(t.time, machine, t.source, t.target, t.event)

@@ -3,13 +3,22 @@
 From the feet force/torque sensors it computes the measured centre of pressure (CoP),
 compares it with a reference CoP (kept fixed, as in the CartesI/O paper: the ground
 projection of the CoM when the stabilizer is switched on) and shifts the CoM reference
-horizontally::
+horizontally by δ::
 
-    δ̇ = K (p_measured − p_reference) − δ / τ,      |δ| <= δ_max
+    e = p_measured − p_reference
+    ṁ = (e − m) / T                      washout: m follows the steady part of e
+    δ̇ = K (e − m) − δ / τ,    |δ| <= δ_max
 
 A push moves the CoP towards the support edge; moving the CoM *with* it (the robot yields)
 accelerates the CoM so that the CoP comes back — the table-cart relation
 ``p = c − (z/g) c̈`` — and the leak ``τ`` returns the CoM to its nominal reference.
+
+The washout ``T`` is what keeps the stabilizer safe at rest. Without it, a steady CoP error
+(servo sag, a box carried in front of the body) is a positive feedback: a CoM moved forward
+moves the CoP forward, so the error is amplified ``Kτ / (1 − Kτ)`` times — more on a
+compliant robot, whose CoM moves further than commanded — until the robot leans onto a
+foot edge and falls (G1 in MuJoCo does within 3 s of standing still). Steady errors leave
+through the washout; pushes, faster than ``T``, get the compliant response.
 """
 
 from __future__ import annotations
@@ -74,9 +83,10 @@ class Stabilizer:
         feet: Sequence[FootSensor],
         com_task: str = "Com",
         name: str = "stabilizer",
-        gain: float = 1.5,
-        leak: float = 0.5,
+        gain: float = 2.0,
+        leak: float = 0.2,
         max_offset: float = 0.04,
+        washout: float = 1.0,
         filter_time: float = 0.005,
         min_force: float = 5.0,
         enabled: bool = True,
@@ -84,7 +94,8 @@ class Stabilizer:
         task = ci.get_task(com_task).task
         if not isinstance(task, ComTask):
             raise CartesioError(f"the stabilizer needs a Com task, '{com_task}' is {task.kind}")
-        for value, label in ((gain, "gain"), (leak, "leak"), (max_offset, "max_offset")):
+        positive = (gain, "gain"), (leak, "leak"), (washout, "washout"), (max_offset, "max_offset")
+        for value, label in positive:
             if not (np.isfinite(value) and value > 0):
                 raise CartesioError(f"stabilizer: {label} must be a positive number, got {value}")
         for foot in feet:
@@ -93,11 +104,13 @@ class Stabilizer:
         self.com = task
         self.feet = list(feet)
         self.gain, self.leak, self.max_offset = gain, leak, max_offset
+        self.washout = washout
         self.filter_time, self.min_force = filter_time, min_force
         self.enabled = enabled
         self.cop_reference: np.ndarray | None = None
         self.cop: np.ndarray | None = None
-        self.offset = np.zeros(2)
+        self.steady_error = np.zeros(2)  # m, the washed-out part of the CoP error
+        self.offset = np.zeros(2)  # δ, the Com reference shift
 
     @classmethod
     def from_options(cls, ci: CartesianInterface, **options: Any) -> Stabilizer:
@@ -152,9 +165,13 @@ class Stabilizer:
             if self.cop_reference is None:
                 # At rest the CoP is under the CoM: take the model's CoM, not a noisy sample.
                 self.cop_reference = ci.robot.com()[:2].copy()
+                self.steady_error[:] = 0.0
             error = self.cop - self.cop_reference
-        self.offset += dt * (self.gain * error - self.offset / self.leak)
-        norm = float(np.linalg.norm(self.offset))
+            self.steady_error += dt * (error - self.steady_error) / self.washout
+            error = error - self.steady_error
+        offset = self.offset + dt * (self.gain * error - self.offset / self.leak)
+        norm = float(np.linalg.norm(offset))
         if norm > self.max_offset:
-            self.offset *= self.max_offset / norm
-        self.com.reference_offset[:2] = self.offset
+            offset *= self.max_offset / norm
+        self.offset = offset
+        self.com.reference_offset[:2] = offset

@@ -523,6 +523,7 @@ class PosturalHandle(TaskHandle):
     def __init__(self, ci: CartesianInterface, task: PosturalTask) -> None:
         super().__init__(ci, task)
         self.ptask = task
+        self._layout: tuple[object, list[str], np.ndarray] | None = None
 
     def set_reference_posture(self, posture: dict[str, float]) -> None:
         """New reference positions for the named joints (others keep theirs)."""
@@ -554,13 +555,21 @@ class PosturalHandle(TaskHandle):
         return self._posture(self._ci.robot.q)
 
     def _posture(self, q: np.ndarray) -> dict[str, float]:
-        model = self._ci.robot.model
-        out: dict[str, float] = {}
-        for name in self._ci.robot.joint_names:
-            joint = model.joints[model.getJointId(name)]
-            if joint.nq == 1:
-                out[name] = float(q[joint.idx_q])
-        return out
+        names, indices = self._posture_layout()
+        return dict(zip(names, q[indices].tolist(), strict=True))
+
+    def _posture_layout(self) -> tuple[list[str], np.ndarray]:
+        """Names and configuration indices of the one-coordinate joints (cached: the snapshot
+        asks for the posture every tick)."""
+        robot = self._ci.robot
+        cached = self._layout
+        if cached is None or cached[0] is not robot:
+            model = robot.model
+            joints = [(n, model.joints[model.getJointId(n)]) for n in robot.joint_names]
+            names = [n for n, j in joints if j.nq == 1]
+            indices = np.array([j.idx_q for _, j in joints if j.nq == 1], dtype=int)
+            cached = self._layout = (robot, names, indices)
+        return cached[1], cached[2]
 
 
 def make_handle(ci: CartesianInterface, task: Task) -> TaskHandle:

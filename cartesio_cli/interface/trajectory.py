@@ -101,6 +101,21 @@ def _left_jacobian(phi: Vector) -> Vector:
     return np.asarray(pin.Jexp3(-phi))
 
 
+def _left_jacobians(phi: Vector) -> Vector:
+    """:func:`_left_jacobian` of every row of ``phi`` (n × 3 → n × 3 × 3)."""
+    theta2 = np.einsum("ni,ni->n", phi, phi)
+    theta = np.sqrt(theta2)
+    small = theta < 1e-4
+    safe = np.where(small, 1.0, theta)
+    # J_l = I + (1 − cos θ)/θ² [φ]x + (θ − sin θ)/θ³ [φ]x², with Taylor terms near 0
+    a = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    b = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    skew = np.zeros((phi.shape[0], 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
+    skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
+    return np.eye(3) + a[:, None, None] * skew + b[:, None, None] * (skew @ skew)
+
+
 def _right_jacobian(phi: Vector) -> Vector:
     """SO(3) right Jacobian: ``d/dt exp3(phi) = exp3(phi) [J_r(phi) phi_dot]_x``."""
     return np.asarray(pin.Jexp3(phi))
@@ -532,20 +547,49 @@ class WaypointTrajectory:
         )
         peaks = dict.fromkeys(names, (0.0, self.start_time))
         for segment in self._segments:
-            end = segment.start_time + segment.duration
-            for t in np.linspace(segment.start_time, end, samples_per_segment + 1):
-                _, twist, acceleration = self._evaluate(float(t), with_acceleration=True)
-                values = (twist[:3], twist[3:], acceleration[:3], acceleration[3:])
-                for name, value in zip(names, values, strict=True):
-                    peak = float(np.max(np.abs(value)))
-                    if peak > peaks[name][0]:
-                        peaks[name] = (peak, float(t))
+            times, values = self._segment_derivatives(segment, samples_per_segment)
+            for name, value in zip(names, values, strict=True):
+                component = np.max(np.abs(value), axis=1)
+                k = int(np.argmax(component))
+                if component[k] > peaks[name][0]:
+                    peaks[name] = (float(component[k]), float(times[k]))
         violations = []
         for name, (peak, time) in peaks.items():
             limit = float(getattr(self._limits, name))
             if peak > limit * (1 + _LIMIT_TOLERANCE):
                 violations.append(LimitViolation(name, peak, limit, time))
         return violations
+
+    def _segment_derivatives(
+        self, segment: _Segment, samples: int
+    ) -> tuple[Vector, tuple[Vector, Vector, Vector, Vector]]:
+        """World-frame linear/angular velocity and acceleration at ``samples + 1`` times of a
+        segment, all at once (what :meth:`_evaluate` gives one time at a time: commands are
+        checked on the control thread, 200 Python evaluations per segment took ~6 ms)."""
+        end = segment.start_time + segment.duration
+        times = np.linspace(segment.start_time, end, samples + 1)
+        powers = (times - segment.start_time)[:, None] ** _POWERS
+        rate = (_FIRST * powers[:, :5]) @ segment.coefficients[1:]
+        second = (_SECOND * powers[:, :4]) @ segment.coefficients[2:]
+        phi = powers @ segment.coefficients[:, 3:]
+        phi_dot, phi_ddot = rate[:, 3:], second[:, 3:]
+        jacobian = _left_jacobians(phi)
+        speed = np.linalg.norm(phi_dot, axis=1, keepdims=True)
+        h = _RATE_STEP / np.maximum(speed, 1e-12)
+        forward = _left_jacobians(phi + h * phi_dot)
+        backward = _left_jacobians(phi - h * phi_dot)
+        jacobian_rate = np.einsum("nij,nj->ni", forward - backward, phi_dot) / (2.0 * h)
+        jacobian_rate[speed[:, 0] < 1e-12] = 0.0
+        angular_velocity = np.einsum("nij,nj->ni", jacobian, phi_dot) @ segment.rotation.T
+        angular_acceleration = (
+            np.einsum("nij,nj->ni", jacobian, phi_ddot) + jacobian_rate
+        ) @ segment.rotation.T
+        values = [rate[:, :3], angular_velocity, second[:, :3], angular_acceleration]
+        # like _evaluate: at rest before the start and at the end of the trajectory
+        outside = (times <= self._knot_times[0]) | (times >= self._knot_times[-1])
+        for value in values:
+            value[outside] = 0.0
+        return times, (values[0], values[1], values[2], values[3])
 
     def _evaluate(self, t: float, with_acceleration: bool) -> tuple[pin.SE3, Vector, Vector]:
         """Pose, twist and (if asked, else zeros) acceleration at absolute time ``t``."""

@@ -127,12 +127,18 @@ def plot_timing(series: Series, out: Path, title: str) -> Path | None:
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     top.plot(t[1:], v[1:, 0] * 1e3, ".", markersize=1.5, color="C0")
     top.axhline(v[0, 2] * 1e3, color="C3", linewidth=1, label="nominal")
+    periods, nominal = v[1:, 0] * 1e3, v[0, 2] * 1e3
+    if periods.size:
+        jitter = float(np.sqrt(np.mean((periods - nominal) ** 2)))
+        top.set_title(
+            f"period: mean {periods.mean():.3f} ms, jitter RMS {jitter:.3f} ms", fontsize=9
+        )
     top.set_ylabel("period [ms]")
     top.legend(fontsize=8)
     bottom.plot(t, v[:, 1] * 1e3, ".", markersize=1.5, color="C1")
     bottom.axhline(v[0, 2] * 1e3, color="C3", linewidth=1)
     p50, p99 = np.percentile(v[:, 1] * 1e3, [50, 99])
-    bottom.set_title(f"compute: median {p50:.3f} ms, p99 {p99:.3f} ms", fontsize=9)
+    bottom.set_title(f"controller compute: median {p50:.3f} ms, p99 {p99:.3f} ms", fontsize=9)
     bottom.set_ylabel("compute [ms]")
     bottom.set_xlabel("time [s]")
     for ax in (top, bottom):

@@ -268,7 +268,9 @@ class Recorder:
             encoder = self._encoder
             assert encoder is not None
         row = self._row
-        encoder.encode(snapshot, time.perf_counter() if wall is None else wall, row)
+        if wall is None:  # the tick's start: periods then match the runner's own timing
+            wall = time.perf_counter() if snapshot.started is None else snapshot.started
+        encoder.encode(snapshot, wall, row)
         ring.put_row(row, block=self._block(), alive=self._alive)
 
     def observe(self, loop: Any) -> None:

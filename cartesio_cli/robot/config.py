@@ -13,6 +13,8 @@ Keys (all but ``urdf`` optional)::
     position_limits: {knee_pitch_1: [-2.0, 0.5]}   # override URDF limits
     velocity_limits: {j_wheel_1: 10.0}             # or one number for every joint
     ground_frames: [contact_1, contact_2]          # floating base placed with these on z = 0
+    frames:                      # extra frames fixed to a link (e.g. soles, tool tips)
+      left_sole: {parent: left_ankle_roll_link, xyz: [0, 0, -0.035], rpy: [0, 0, 0]}
     mujoco: {...}                # simulation options (read by the MuJoCo backend)
 """
 
@@ -39,9 +41,44 @@ _KNOWN_KEYS = {
     "position_limits",
     "velocity_limits",
     "ground_frames",
+    "frames",
     "mujoco",
     "scene",
 }
+
+
+@dataclass(frozen=True)
+class ExtraFrame:
+    """A frame the robot file adds, fixed to ``parent`` (a link or frame of the URDF)."""
+
+    parent: str
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def _parse_frames(value: dict[str, Any], source: Path | None) -> dict[str, ExtraFrame]:
+    frames = {}
+    for name, spec in value.items():
+        key = f"frames.{name}"
+        if not isinstance(spec, dict) or "parent" not in spec:
+            raise CartesioError(
+                "expected {parent: link, xyz: [x, y, z], rpy: [r, p, y]}", key=key, file=source
+            )
+        unknown = set(spec) - {"parent", "xyz", "rpy"}
+        if unknown:
+            raise CartesioError(f"unknown keys {sorted(unknown)}", key=key, file=source)
+        vectors = []
+        for part in ("xyz", "rpy"):
+            v = spec.get(part, [0.0, 0.0, 0.0])
+            if not (
+                isinstance(v, list)
+                and len(v) == 3
+                and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+            ):
+                raise CartesioError(f"{part}: expected 3 numbers, got {v!r}", key=key, file=source)
+            vectors.append((float(v[0]), float(v[1]), float(v[2])))
+        frames[str(name)] = ExtraFrame(str(spec["parent"]), vectors[0], vectors[1])
+    return frames
 
 
 @dataclass
@@ -59,6 +96,7 @@ class RobotConfig:
     position_limits: dict[str, tuple[float, float]] = field(default_factory=dict)
     velocity_limits: dict[str, float] | float | None = None
     ground_frames: list[str] = field(default_factory=list)
+    frames: dict[str, ExtraFrame] = field(default_factory=dict)
     mujoco: dict[str, Any] = field(default_factory=dict)
     scene: list[dict[str, Any]] = field(default_factory=list)
     source: Path | None = None
@@ -132,6 +170,7 @@ class RobotConfig:
             position_limits=limits,
             velocity_limits=vel,
             ground_frames=[str(f) for f in typed("ground_frames", list, [])],
+            frames=_parse_frames(typed("frames", dict, {}), source),
             mujoco=typed("mujoco", dict, {}),
             scene=typed("scene", list, []),
             source=source,

@@ -44,6 +44,7 @@ class RobotModel:
             raise CartesioError(f"cannot load URDF: {exc}", file=config.urdf) from None
         q_home_full = self._home_configuration(full)
         self.model = self._reduce(full, q_home_full)
+        self._add_frames()
         self.data = self.model.createData()
         self.floating_base = config.floating_base
         self.nq, self.nv = self.model.nq, self.model.nv
@@ -165,6 +166,27 @@ class RobotModel:
         self.q_home[self.limited_q] = np.clip(
             self.q_home[self.limited_q], self.q_lower[self.limited_v], self.q_upper[self.limited_v]
         )
+
+    def _add_frames(self) -> None:
+        """The robot file's extra ``frames``, as operational frames of the model."""
+        for name, frame in self.config.frames.items():
+            if self.model.existFrame(name):
+                raise CartesioError(f"frame '{name}' already exists in the URDF", key="frames")
+            if not self.model.existFrame(frame.parent):
+                names = [f.name for f in self.model.frames]
+                raise unknown_name_error("link", frame.parent, names)
+            parent_id = self.model.getFrameId(frame.parent)
+            parent = self.model.frames[parent_id]
+            local = pin.SE3(pin.rpy.rpyToMatrix(np.array(frame.rpy)), np.array(frame.xyz))
+            self.model.addFrame(
+                pin.Frame(
+                    name,
+                    parent.parentJoint,
+                    parent_id,
+                    parent.placement * local,
+                    pin.FrameType.OP_FRAME,
+                )
+            )
 
     def _place_on_ground(self) -> None:
         if not (self.floating_base and self.config.ground_frames):

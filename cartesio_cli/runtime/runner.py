@@ -41,6 +41,10 @@ class TimingSummary:
 class TimingStats:
     """Period (start to start) and compute time of the last ``window`` ticks.
 
+    The compute time is the controller's (commands, read, feedback modules, IK, write), as
+    in CartesI/O's timing figure; a tick overruns when the whole of it (with a simulator's
+    step) takes longer than the period.
+
     Ring buffers written by the loop thread; :meth:`summary` copies them, so readers in other
     threads never iterate a container that is being appended to.
     """
@@ -54,14 +58,15 @@ class TimingStats:
         self.ticks = 0
         self._last_start: float | None = None
 
-    def record(self, start: float, compute: float) -> None:
-        """Account one tick that started at ``start`` and computed for ``compute`` s."""
+    def record(self, start: float, compute: float, busy: float | None = None) -> None:
+        """Account one tick that started at ``start``, computed for ``compute`` s and took
+        ``busy`` s in all (default: ``compute``)."""
         i = self.ticks % self.window
         self._periods[i] = np.nan if self._last_start is None else start - self._last_start
         self._computes[i] = compute
         self._last_start = start
         self.ticks += 1
-        if compute > self.period:
+        if (compute if busy is None else busy) > self.period:
             self.overruns += 1
 
     def _ordered(self, ring: np.ndarray) -> np.ndarray:
@@ -184,10 +189,11 @@ class RealtimeRunner:
             while not self._stop.is_set():
                 start = time.perf_counter()
                 self.loop.tick()
-                compute = time.perf_counter() - start
-                self.timing.record(start, compute)
+                busy = time.perf_counter() - start
+                compute = self.loop.last_compute_time  # without the simulator's step
+                self.timing.record(start, compute, busy)
                 if self.loop.ticks % self.snapshot_every == 0:
-                    self._publish(take_snapshot(self.loop, compute, self.frames))
+                    self._publish(take_snapshot(self.loop, compute, self.frames, start))
                 deadline += period
                 remaining = deadline - time.perf_counter()
                 if remaining > 0:

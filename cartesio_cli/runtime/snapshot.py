@@ -53,10 +53,16 @@ class Snapshot:
     solver_status: str
     compute_time: float
     frames: dict[str, pin.SE3] = field(default_factory=dict)
+    started: float | None = None  # perf_counter() at the tick's start (real-time runs)
 
 
-def take_snapshot(loop: ControlLoop, compute_time: float, frames: tuple[str, ...] = ()) -> Snapshot:
-    """A snapshot of the loop's current state (after a tick)."""
+def take_snapshot(
+    loop: ControlLoop,
+    compute_time: float,
+    frames: tuple[str, ...] = (),
+    started: float | None = None,
+) -> Snapshot:
+    """A snapshot of the loop's current state (after a tick that began at ``started``)."""
     ci = loop.controller
     robot = loop.robot
     tasks: dict[str, TaskSnapshot] = {}
@@ -102,4 +108,5 @@ def take_snapshot(loop: ControlLoop, compute_time: float, frames: tuple[str, ...
         solver_status=ci.last_result.status,
         compute_time=compute_time,
         frames={f: robot.frame_pose(f) for f in frames},
+        started=started,
     )

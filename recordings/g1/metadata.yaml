@@ -4,7 +4,7 @@ rosbag2_bagfile_information:
   custom_data:
     cartesio.backend: kinematic
     cartesio.controller: ik
-    cartesio.git: 4435200b05c656df8d98922b07cd3e977a60047c
+    cartesio.git: 4e0a53bb6bbe677b95a06289f1df650a6cc85a0e
     cartesio.rate: '1000'
     cartesio.robot: robots/g1.yaml
     cartesio.stack: stacks/g1.yaml
