@@ -69,7 +69,7 @@ class PickBox(Behaviour):
     forearm = (-0.5, 0.3, 1.0)  # forearm direction (x back, y outwards, z up) at the grasp
     grasp_below_top = 0.07  # m, height of the hand centres below the box top
     squeeze = 0.02  # m the hands are commanded inside each face
-    lift = 0.28  # m commanded lift of the hands (MuJoCo friction creeps ~4 mm/s: margin)
+    lift = 0.28  # m commanded lift of the hands (the arms sag a little under the box)
     turn = 90.0  # deg of waist yaw
     turn_time = 10.0  # s
     min_lift = 0.15  # m the box bottom must rise (acceptance)

@@ -21,6 +21,8 @@ mujoco:
   wheel_radius: 0.124
   wheel_width: 0.03
   contact: {friction: [1.0, 0.005, 0.0001], solref: [0.02, 1.0], condim: 3}
+  cone: elliptic
+  impratio: 10
   collision:
     default: primitive
     self_collision: false
