@@ -127,16 +127,47 @@ def test_extra_frames_put_g1_soles_on_the_floor() -> None:
         np.testing.assert_allclose(j_sole[3:], j_ankle[3:], atol=1e-12)
 
 
-def test_extra_frame_errors_name_the_frame(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def _g1_with_frames(tmp_path, frames: dict) -> RobotModel:  # type: ignore[no-untyped-def, type-arg]
     data = yaml.safe_load((ROOT / "robots" / "g1.yaml").read_text())
     data["srdf"] = str(ROOT / "robots" / "g1.srdf")
+    path = tmp_path / "g1.yaml"
+    path.write_text(
+        yaml.safe_dump({**data, "frames": frames, "ground_frames": []}, sort_keys=False)
+    )
+    return RobotModel(RobotConfig.load(path))
+
+
+def test_extra_frames_compose_with_their_parent_and_may_chain(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # `tip` is listed before the frame it hangs from; the rubber hand's own frame placement
+    # (on its wrist joint) is not the identity, and the rotation must apply before the offset.
+    frames = {
+        "tip": {"parent": "palm_centre", "xyz": [0.05, 0.0, 0.0]},
+        "palm_centre": {
+            "parent": "left_rubber_hand",
+            "xyz": [0.06, -0.04, 0.01],
+            "rpy": [0.3, -0.2, 1.1],
+        },
+    }
+    r = _g1_with_frames(tmp_path, frames)
+    r.update(r.q_home)
+    hand = r.frame_pose("left_rubber_hand")
+    local = pin.SE3(pin.rpy.rpyToMatrix(np.array([0.3, -0.2, 1.1])), np.array([0.06, -0.04, 0.01]))
+    palm = r.frame_pose("palm_centre")
+    assert palm.isApprox(hand * local, 1e-12)
+    tip = r.frame_pose("tip")
+    np.testing.assert_allclose(tip.translation, palm.act(np.array([0.05, 0.0, 0.0])), atol=1e-12)
+
+
+def test_extra_frame_errors_name_the_frame(tmp_path) -> None:  # type: ignore[no-untyped-def]
     for frames, message in (
-        ({"toe": {"parent": "left_ankle_rol_link"}}, "left_ankle_roll_link"),
+        (
+            {"toe": {"parent": "left_ankle_rol_link"}},
+            r"key 'frames.toe'.*unknown parent link 'left_ankle_rol_link'.*left_ankle_roll_link",
+        ),
         ({"toe": {"xyz": [0, 0, 0]}}, "frames.toe"),
         ({"toe": {"parent": "pelvis", "xyz": [0, 0]}}, "xyz: expected 3 numbers"),
-        ({"pelvis": {"parent": "torso_link"}}, "frame 'pelvis' already exists"),
+        ({"pelvis": {"parent": "torso_link"}}, r"frames.pelvis.*frame 'pelvis' already exists"),
+        ({"a": {"parent": "b"}, "b": {"parent": "a"}}, r"frames \['a', 'b'\] hang from each other"),
     ):
-        path = tmp_path / "g1.yaml"
-        path.write_text(yaml.safe_dump({**data, "frames": frames, "ground_frames": []}))
         with pytest.raises(CartesioError, match=message):
-            RobotModel(RobotConfig.load(path))
+            _g1_with_frames(tmp_path, frames)

@@ -109,3 +109,34 @@ def test_timing_stats_keep_the_last_window_in_order() -> None:
     summary = stats.summary()
     assert summary.ticks == 6 and summary.overruns == 0
     assert summary.jitter_rms == pytest.approx(1e-4)
+
+
+class _Failing:
+    """A feedback module whose update raises after a few ticks (a bug in user code)."""
+
+    name = "failing"
+
+    def __init__(self, after: int) -> None:
+        self.after, self.ticks = after, 0
+
+    def update(self, ci, state, dt):  # type: ignore[no-untyped-def]
+        self.ticks += 1
+        if self.ticks > self.after:
+            raise RuntimeError("boom in tick")
+
+
+def test_a_loop_that_died_says_why_to_its_clients() -> None:
+    session = Session.build(problem_from_dict(PANDA))
+    session.loop.modules.append(_Failing(after=20))
+    runner = RealtimeRunner(session.loop)
+    runner.start()
+    try:
+        client = CartesianClient(LocalTransport(runner))
+        assert runner.wait_for_tick(10_000, 2.0) is None  # returns once the loop died
+        assert isinstance(runner.error, RuntimeError)
+        with pytest.raises(CartesioError, match="the control loop stopped: RuntimeError: boom"):
+            client.get_task("Hand").set_pose_reference(pin.SE3.Identity())
+        with pytest.raises(CartesioError, match="the control loop stopped"):
+            client.transport.wait_for_tick(10_000, 0.1)
+    finally:
+        runner.stop()

@@ -61,15 +61,18 @@ def test_admittance_law_moves_the_com_with_the_cop_error_and_leaks_back() -> Non
     robot = session.robot
     ref = robot.com()[:2]
     K, tau, T = stabilizer.gain, stabilizer.leak, stabilizer.washout
-    # A measured CoP 2 cm to the left of the reference, held for 0.1 s.
-    _hold_cop(stabilizer, ref + [0.0, 0.02])
     state = RobotState(0.0, robot.q, robot.v, {"x": np.zeros(3)})
+    _hold_cop(stabilizer, ref)  # switched on at rest
+    for _ in range(10):
+        stabilizer.update(ci, state, dt)
+    # Then a measured CoP 2 cm to the left of the reference, held for 0.1 s.
+    _hold_cop(stabilizer, ref + [0.0, 0.02])
     for _ in range(100):
         stabilizer.update(ci, state, dt)
     # dδ/dt = K e exp(−t/T) − δ/τ  (a step e through the washout), from δ(0) = 0
     t = 0.1
     expected = K * 0.02 * (np.exp(-t / T) - np.exp(-t / tau)) / (1 / tau - 1 / T)
-    assert stabilizer.offset[1] == pytest.approx(expected, rel=0.03)  # + the CoP filter lag
+    assert stabilizer.offset[1] == pytest.approx(expected, rel=0.05)  # the 5 ms CoP filter lags
     assert abs(stabilizer.offset[0]) < 1e-12
     np.testing.assert_allclose(ci.get_task("Com").task.reference_offset[:2], stabilizer.offset)
     # Error gone: the offset returns to zero (leak τ, washout T).
@@ -89,14 +92,27 @@ def test_a_steady_cop_error_leaves_no_steady_com_shift() -> None:
     (a CoM moved towards a steady error moves the CoP further: positive feedback)."""
     session, stabilizer = _kinematic_stabilizer()
     ci, dt, robot = session.controller, session.loop.dt, session.robot
-    _hold_cop(stabilizer, robot.com()[:2] + [0.02, -0.01])
     state = RobotState(0.0, robot.q, robot.v, {"x": np.zeros(3)})
+    _hold_cop(stabilizer, robot.com()[:2])
+    for _ in range(100):
+        stabilizer.update(ci, state, dt)
+    _hold_cop(stabilizer, robot.com()[:2] + [0.02, -0.01])  # a load taken: the CoP moves
     peak = 0.0
     for _ in range(10000):
         stabilizer.update(ci, state, dt)
         peak = max(peak, float(np.linalg.norm(stabilizer.offset)))
     assert peak > 0.005  # it did respond to the onset
     assert np.linalg.norm(stabilizer.offset) < 0.01 * peak
+
+
+def test_an_error_present_at_switch_on_gives_no_kick() -> None:
+    session, stabilizer = _kinematic_stabilizer()
+    ci, dt, robot = session.controller, session.loop.dt, session.robot
+    state = RobotState(0.0, robot.q, robot.v, {"x": np.zeros(3)})
+    _hold_cop(stabilizer, robot.com()[:2] + [0.02, 0.0])  # servo sag, say, before switch-on
+    for _ in range(2000):
+        stabilizer.update(ci, state, dt)
+        assert np.linalg.norm(stabilizer.offset) < 2e-4  # only the CoP filter's first ticks
 
 
 def test_it_is_switched_at_run_time_by_command_and_checks_its_options() -> None:

@@ -118,7 +118,8 @@ def _threaded(session: Any, cls: type, file: Path) -> tuple[Any, Any]:
     from cartesio_cli.runtime.runner import RealtimeRunner
 
     # the snapshots carry the task links' poses: the behaviour reads them (frame_pose)
-    runner = RealtimeRunner(session.loop, frames=task_frames(session.loop))
+    window = max(10_000, round(float(getattr(cls, "budget", 60.0)) / session.loop.dt))
+    runner = RealtimeRunner(session.loop, frames=task_frames(session.loop), timing_window=window)
     scene = load_problem(behaviour_stack(cls, file)).scene
     client = CartesianClient(LocalTransport(runner, source="behaviour"))
     return runner, ClientRobot(client, scene)
@@ -128,8 +129,10 @@ def _timing(runner: Any) -> None:
     """The loop's wall-clock timing (the CartesI/O paper's Fig. 2 numbers)."""
     t = runner.timing.summary()
     nominal = runner.loop.dt * 1e3
+    sampled = min(t.ticks, runner.timing.window)
+    over = f"{t.ticks} ticks" if sampled == t.ticks else f"the last {sampled} of {t.ticks} ticks"
     console.print(
-        f"loop timing over {t.ticks} ticks: period {t.period_mean * 1e3:.3f} ms (nominal "
+        f"loop timing over {over}: period {t.period_mean * 1e3:.3f} ms (nominal "
         f"{nominal:.3f}), jitter RMS {t.jitter_rms * 1e3:.3f} ms, p99 {t.jitter_p99 * 1e3:.3f} ms;"
         f" compute p50 {t.compute_p50 * 1e3:.3f} ms, p99 {t.compute_p99 * 1e3:.3f} ms, max "
         f"{t.compute_max * 1e3:.2f} ms; {t.overruns} overruns"

@@ -15,9 +15,10 @@ accelerates the CoM so that the CoP comes back — the table-cart relation
 
 The washout ``T`` is what keeps the stabilizer safe at rest. Without it, a steady CoP error
 (servo sag, a box carried in front of the body) is a positive feedback: a CoM moved forward
-moves the CoP forward, so the error is amplified ``Kτ / (1 − Kτ)`` times — more on a
-compliant robot, whose CoM moves further than commanded — until the robot leans onto a
-foot edge and falls (G1 in MuJoCo does within 3 s of standing still). Steady errors leave
+moves the CoP forward, so the CoM shift settles at ``Kτ / (1 − Kτ)`` times the initial
+error — more on a compliant robot, whose CoM moves further than commanded, and unbounded
+once that product reaches 1 — until the robot leans onto a foot edge and falls (G1 in
+MuJoCo did within 3 s of standing still). Steady errors leave
 through the washout; pushes, faster than ``T``, get the compliant response.
 """
 
@@ -165,7 +166,8 @@ class Stabilizer:
             if self.cop_reference is None:
                 # At rest the CoP is under the CoM: take the model's CoM, not a noisy sample.
                 self.cop_reference = ci.robot.com()[:2].copy()
-                self.steady_error[:] = 0.0
+                # An error present at switch-on is steady already: no kick from it.
+                self.steady_error = self.cop - self.cop_reference
             error = self.cop - self.cop_reference
             self.steady_error += dt * (error - self.steady_error) / self.washout
             error = error - self.steady_error

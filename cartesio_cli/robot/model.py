@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from cartesio_cli.errors import CartesioError, unknown_name_error
-from cartesio_cli.robot.config import RobotConfig
+from cartesio_cli.robot.config import ExtraFrame, RobotConfig
 from cartesio_cli.robot.srdf import Srdf
 
 WORLD = "world"
@@ -168,25 +168,48 @@ class RobotModel:
         )
 
     def _add_frames(self) -> None:
-        """The robot file's extra ``frames``, as operational frames of the model."""
-        for name, frame in self.config.frames.items():
+        """The robot file's extra ``frames``, as operational frames of the model.
+
+        A frame may hang from another extra frame: they are added parents first.
+        """
+        source = self.config.source
+        pending = dict(self.config.frames)
+        for name in pending:
             if self.model.existFrame(name):
-                raise CartesioError(f"frame '{name}' already exists in the URDF", key="frames")
-            if not self.model.existFrame(frame.parent):
-                names = [f.name for f in self.model.frames]
-                raise unknown_name_error("link", frame.parent, names)
-            parent_id = self.model.getFrameId(frame.parent)
-            parent = self.model.frames[parent_id]
-            local = pin.SE3(pin.rpy.rpyToMatrix(np.array(frame.rpy)), np.array(frame.xyz))
-            self.model.addFrame(
-                pin.Frame(
-                    name,
-                    parent.parentJoint,
-                    parent_id,
-                    parent.placement * local,
-                    pin.FrameType.OP_FRAME,
+                raise CartesioError(
+                    f"frame '{name}' already exists in the URDF", key=f"frames.{name}", file=source
                 )
+        while pending:
+            ready = [n for n, f in pending.items() if self.model.existFrame(f.parent)]
+            if not ready:
+                orphans = [n for n, f in pending.items() if f.parent not in pending]
+                if not orphans:  # each pending frame hangs from another pending one
+                    raise CartesioError(
+                        f"frames {sorted(pending)} hang from each other in a loop",
+                        key=f"frames.{next(iter(pending))}",
+                        file=source,
+                    )
+                known = [f.name for f in self.model.frames] + list(self.config.frames)
+                name = orphans[0]
+                raise unknown_name_error(
+                    "parent link", pending[name].parent, known, key=f"frames.{name}", file=source
+                )
+            for name in ready:
+                self._add_frame(name, pending.pop(name))
+
+    def _add_frame(self, name: str, frame: ExtraFrame) -> None:
+        parent_id = self.model.getFrameId(frame.parent)
+        parent = self.model.frames[parent_id]
+        local = pin.SE3(pin.rpy.rpyToMatrix(np.array(frame.rpy)), np.array(frame.xyz))
+        self.model.addFrame(
+            pin.Frame(
+                name,
+                parent.parentJoint,
+                parent_id,
+                parent.placement * local,
+                pin.FrameType.OP_FRAME,
             )
+        )
 
     def _place_on_ground(self) -> None:
         if not (self.floating_base and self.config.ground_frames):

@@ -48,13 +48,21 @@ class LocalTransport:
     def call(self, command: Command, timeout: float) -> Any:
         if command.source != self.source:
             command = Command(command.method, command.task, command.args, self.source)
+        self._check_alive()
         future = self.runner.submit(command)
         try:
             return future.result(timeout)
         except TimeoutError:
+            self._check_alive()
             raise CartesioError(
                 f"no answer from the control loop within {timeout} s", task=command.task
             ) from None
+
+    def _check_alive(self) -> None:
+        """A loop thread that died of an error says so, rather than timing out."""
+        error = self.runner.error
+        if error is not None:
+            raise CartesioError(f"the control loop stopped: {type(error).__name__}: {error}")
 
     def snapshot(self) -> Snapshot:
         latest = self.runner.latest
@@ -63,7 +71,10 @@ class LocalTransport:
         return latest
 
     def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
-        return self.runner.wait_for_tick(tick, timeout)
+        snapshot = self.runner.wait_for_tick(tick, timeout)
+        if snapshot is None:
+            self._check_alive()
+        return snapshot
 
 
 class TaskProxy:

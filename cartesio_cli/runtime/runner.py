@@ -108,16 +108,21 @@ class RealtimeRunner:
     """Runs a :class:`ControlLoop` in a thread, paced to wall-clock time.
 
     ``snapshot_every`` publishes one snapshot per that many ticks; ``frames`` are link
-    poses to include in every snapshot (for TF).
+    poses to include in every snapshot (for TF); :attr:`timing` keeps the last
+    ``timing_window`` ticks. If a tick raises, the thread stops and :attr:`error` holds it.
     """
 
     def __init__(
-        self, loop: ControlLoop, snapshot_every: int = 1, frames: tuple[str, ...] = ()
+        self,
+        loop: ControlLoop,
+        snapshot_every: int = 1,
+        frames: tuple[str, ...] = (),
+        timing_window: int = 10_000,
     ) -> None:
         self.loop = loop
         self.snapshot_every = max(1, snapshot_every)
         self.frames = frames
-        self.timing = TimingStats(loop.dt)
+        self.timing = TimingStats(loop.dt, timing_window)
         self.latest: Snapshot | None = None
         self.dropped = 0
         self.error: BaseException | None = None
@@ -176,7 +181,7 @@ class RealtimeRunner:
         with self._published:
             while self.latest is None or self.latest.tick < tick:
                 remaining = deadline - time.monotonic()
-                if remaining <= 0 or not self.running:
+                if remaining <= 0 or not self.running or self.error is not None:
                     return None
                 self._published.wait(remaining)
             return self.latest
@@ -189,11 +194,11 @@ class RealtimeRunner:
             while not self._stop.is_set():
                 start = time.perf_counter()
                 self.loop.tick()
-                busy = time.perf_counter() - start
                 compute = self.loop.last_compute_time  # without the simulator's step
-                self.timing.record(start, compute, busy)
                 if self.loop.ticks % self.snapshot_every == 0:
                     self._publish(take_snapshot(self.loop, compute, self.frames, start))
+                # the whole tick (simulator step, snapshot and sinks too) counts for overruns
+                self.timing.record(start, compute, time.perf_counter() - start)
                 deadline += period
                 remaining = deadline - time.perf_counter()
                 if remaining > 0:
@@ -202,6 +207,8 @@ class RealtimeRunner:
                     deadline = time.perf_counter()  # late by a whole period: do not burst
         except BaseException as exc:  # recorded for the caller; the thread ends cleanly
             self.error = exc
+            with self._published:
+                self._published.notify_all()  # waiters see the loop has stopped
 
     def _publish(self, snapshot: Snapshot) -> None:
         with self._published:
