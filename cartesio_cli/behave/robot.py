@@ -218,7 +218,13 @@ class InProcessRobot:
 
 class ClientRobot:
     """A behaviour's view of a controller behind a :class:`CartesianClient` (threaded or
-    remote): commands are queued to the loop, waits are in wall-clock time."""
+    remote): commands are queued to the loop, waits are in wall-clock time.
+
+    Wait conditions are checked at most every ``poll_interval`` seconds (5 ms by default), not
+    on every tick: a behaviour thread in the loop's process then leaves it the GIL.
+    """
+
+    poll_interval = 0.005
 
     def __init__(self, client: Any, scene: list[dict[str, Any]] | None = None) -> None:
         self.client = client
@@ -239,7 +245,9 @@ class ClientRobot:
         return list(self.client.get_task_list())
 
     def wait_until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        return bool(self.client.wait_until(lambda _snapshot: condition(), timeout))
+        return bool(
+            self.client.wait_until(lambda _snapshot: condition(), timeout, self.poll_interval)
+        )
 
     def load_controller(self, name: str, stack: Path | None = None) -> str:
         if stack is None:

@@ -275,14 +275,20 @@ class CartesianClient:
         """Swap the running controller implementation."""
         return str(self.call(Command("load_controller", None, {"name": name})))
 
-    def wait_until(self, condition: Any, timeout: float) -> bool:
-        """Wait until ``condition(snapshot)`` holds (True) or ``timeout`` passes (False)."""
+    def wait_until(self, condition: Any, timeout: float, interval: float = 0.0) -> bool:
+        """Wait until ``condition(snapshot)`` holds (True) or ``timeout`` passes (False).
+
+        The condition is checked on every new snapshot, or at most every ``interval``
+        seconds: a client sharing the loop's process then takes less of its time.
+        """
         deadline = time.monotonic() + timeout
         snapshot = self._fresh_snapshot()
         while not condition(snapshot):
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return False
+            if interval > 0:
+                time.sleep(min(interval, remaining))
             newer = self.transport.wait_for_tick(snapshot.tick + 1, min(remaining, 0.5))
             snapshot = newer if newer is not None else self.transport.snapshot()
         return True
