@@ -202,6 +202,9 @@ class MujocoBackend:
         self._ff_dofs = self._feedforward_dofs(gravity_feedforward)
         self._track_contacts = False
         self._contacts: dict[tuple[str, str], np.ndarray] | None = None
+        self._geom_body_names = [
+            self.model.body(int(b)).name for b in self.model.geom_bodyid
+        ]  # contact bookkeeping runs every step: no name lookups there
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -415,18 +418,18 @@ class MujocoBackend:
         return {pair: force.copy() for pair, force in self._contacts.items()}
 
     def _sum_contacts(self, d: Any) -> dict[tuple[str, str], np.ndarray]:
-        m = self.model
+        m, body_of, n = self.model, self._geom_body_names, d.ncon
         totals: dict[tuple[str, str], np.ndarray] = {}
-        wrench = np.zeros(6)
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            mujoco.mj_contactForce(m, d, i, wrench)
-            force = contact.frame.reshape(3, 3).T @ wrench[:3]
-            key = (
-                m.body(int(m.geom_bodyid[contact.geom1])).name,
-                m.body(int(m.geom_bodyid[contact.geom2])).name,
-            )
-            totals[key] = totals.get(key, np.zeros(3)) + force
+        if n == 0:
+            return totals
+        wrenches = np.zeros((n, 6))
+        for i in range(n):
+            mujoco.mj_contactForce(m, d, i, wrenches[i])
+        # contact frame -> world: the frame's rows are the contact axes
+        forces = np.einsum("nji,nj->ni", d.contact.frame.reshape(n, 3, 3), wrenches[:, :3])
+        for (g1, g2), force in zip(d.contact.geom.tolist(), forces, strict=True):
+            key = (body_of[g1], body_of[g2])
+            totals[key] = totals[key] + force if key in totals else force
         return totals
 
     def contact_bodies(self, other: str = "world") -> set[str]:
