@@ -172,6 +172,16 @@ def _summary(session: Session, stats: RunStats, duration: float, rate: float) ->
         console.print("[green]solver: every tick solved[/]")
 
 
+def _pacing_summary(pacer: Any) -> None:
+    """Wall-clock timing of a ``--realtime`` run (period jitter, late ticks)."""
+    t = pacer.timing.summary()
+    console.print(
+        f"wall clock: period {t.period_mean * 1e3:.3f} ms (nominal {pacer.period * 1e3:.3f}), "
+        f"jitter RMS {t.jitter_rms * 1e3:.3f} ms, p99 {t.jitter_p99 * 1e3:.3f} ms; "
+        f"{t.overruns} of {t.ticks} ticks longer than the period, {pacer.late} late"
+    )
+
+
 def _simulation_summary(session: Session) -> None:
     """How closely the simulated robot follows the IK (Cartesian tasks on world frames)."""
     sim: Any = session.backend
@@ -270,6 +280,8 @@ def run(
         with console.status(f"running {duration:g} s on the {backend} backend..."):
             stats = session.run(duration)
     _summary(session, stats, duration, rate)
+    if session.pacer is not None:
+        _pacing_summary(session.pacer)
     if session.backend.name == "mujoco":
         _simulation_summary(session)
     if snapshot is not None:

@@ -63,6 +63,7 @@ class Session:
     backend: Backend
     loop: ControlLoop
     observers: list[Callable[[ControlLoop], None]] = field(default_factory=list)
+    pacer: WallClockPacer | None = None  # set by pace_to_wall_clock()
     _closers: list[Callable[[], Any]] = field(default_factory=list)
 
     @classmethod
@@ -123,7 +124,8 @@ class Session:
     def pace_to_wall_clock(self) -> WallClockPacer:
         """Run no faster than real time."""
         pacer = WallClockPacer(self.loop.dt)
-        self.observers.append(lambda _loop: pacer.wait())
+        self.observers.append(lambda loop: pacer.wait(loop.last_compute_time))
+        self.pacer = pacer
         return pacer
 
     def _simulation(self) -> Any:

@@ -73,3 +73,20 @@ def test_missing_robot_is_a_clear_error(tmp_path: Path) -> None:
     done = cartesio("check", str(stack))
     assert done.returncode == 2 and "no robot given" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_run_realtime_is_paced_to_the_wall_clock_and_reports_its_jitter() -> None:
+    done = cartesio(
+        "run", "stacks/panda.yaml", "--duration", "0.5", "--rate", "250", "--realtime",
+        "--no-record",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    output = " ".join(done.stdout.split())
+    match = re.search(
+        r"wall clock: period ([\d.]+) ms \(nominal 4\.000\), jitter RMS [\d.]+ ms, p99 [\d.]+ ms; "
+        r"\d+ of (\d+) ticks longer than the period",
+        output,
+    )
+    assert match, output
+    # 125 ticks, paced without drift: the periods average to the nominal one
+    assert int(match[2]) == 124 and abs(float(match[1]) - 4.0) < 0.2
