@@ -26,12 +26,8 @@ from rich.console import Console
 from rich.table import Table
 
 from cartesio_cli.behave import load_behaviour, run_behaviour
-from cartesio_cli.behave.launch import open_session
-from cartesio_cli.behave.robot import ClientRobot
-from cartesio_cli.record.recorder import task_frames
-from cartesio_cli.runtime.client import CartesianClient, LocalTransport
-from cartesio_cli.runtime.runner import RealtimeRunner, TimingSummary
-from cartesio_cli.stack import load_problem
+from cartesio_cli.behave.launch import open_session, open_threaded
+from cartesio_cli.runtime.runner import TimingSummary
 
 ROOT = Path(__file__).resolve().parents[1]
 BEHAVIOUR = ROOT / "behaviors" / "handover.py"
@@ -42,13 +38,10 @@ def run_once(rate: float, duration: float, with_behaviour: bool) -> TimingSummar
     """One real-time run; returns the runner's timing summary."""
     cls = load_behaviour(BEHAVIOUR)
     session, _ = open_session(cls, BEHAVIOUR, "mujoco", rate)
-    window = round(2 * duration * rate)
-    runner = RealtimeRunner(session.loop, frames=task_frames(session.loop), timing_window=window)
+    runner, robot = open_threaded(session, cls, BEHAVIOUR)  # what `behave --realtime` runs
     runner.start()
     try:
         if with_behaviour:
-            scene = load_problem(ROOT / "stacks" / "g1_handover.yaml").scene
-            robot = ClientRobot(CartesianClient(LocalTransport(runner, "behaviour")), scene)
             result = run_behaviour(cls(), robot)
             if not result.success:
                 raise SystemExit(f"the behaviour failed: {result.message}")

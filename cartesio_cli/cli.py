@@ -174,12 +174,7 @@ def _summary(session: Session, stats: RunStats, duration: float, rate: float) ->
 
 def _pacing_summary(pacer: Any) -> None:
     """Wall-clock timing of a ``--realtime`` run (period jitter, late ticks)."""
-    t = pacer.timing.summary()
-    console.print(
-        f"wall clock: period {t.period_mean * 1e3:.3f} ms (nominal {pacer.period * 1e3:.3f}), "
-        f"jitter RMS {t.jitter_rms * 1e3:.3f} ms, p99 {t.jitter_p99 * 1e3:.3f} ms; "
-        f"{t.overruns} of {t.ticks} ticks longer than the period, {pacer.late} late"
-    )
+    console.print(f"wall clock: {pacer.timing.describe()}; {pacer.late} ticks late")
 
 
 def _simulation_summary(session: Session) -> None:

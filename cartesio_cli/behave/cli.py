@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from cartesio_cli.behave.launch import behaviour_stack, open_session
+from cartesio_cli.behave.launch import behaviour_stack, open_session, open_threaded
 from cartesio_cli.behave.launch import connect as connect_robot
 from cartesio_cli.behave.progress import BehaviourProgress, result_table
 from cartesio_cli.behave.runner import (
@@ -79,7 +79,7 @@ def behave(
         session, robot = open_session(cls, file, backend, rate, video)
         where = f"the {backend} backend at {rate or cls.rate:g} Hz"
         if realtime:
-            runner, robot = _threaded(session, cls, file)
+            runner, robot = open_threaded(session, cls, file)
             where += ", real time"
         if not no_record:
             from cartesio_cli.record.recorder import default_bag_path
@@ -110,33 +110,9 @@ def behave(
         raise typer.Exit(1)
 
 
-def _threaded(session: Any, cls: type, file: Path) -> tuple[Any, Any]:
-    """A realtime runner for the session and the client robot the behaviour drives."""
-    from cartesio_cli.behave.robot import ClientRobot
-    from cartesio_cli.record.recorder import task_frames
-    from cartesio_cli.runtime.client import CartesianClient, LocalTransport
-    from cartesio_cli.runtime.runner import RealtimeRunner
-
-    # the snapshots carry the task links' poses: the behaviour reads them (frame_pose)
-    window = max(10_000, round(float(getattr(cls, "budget", 60.0)) / session.loop.dt))
-    runner = RealtimeRunner(session.loop, frames=task_frames(session.loop), timing_window=window)
-    scene = load_problem(behaviour_stack(cls, file)).scene
-    client = CartesianClient(LocalTransport(runner, source="behaviour"))
-    return runner, ClientRobot(client, scene)
-
-
 def _timing(runner: Any) -> None:
     """The loop's wall-clock timing (the CartesI/O paper's Fig. 2 numbers)."""
-    t = runner.timing.summary()
-    nominal = runner.loop.dt * 1e3
-    sampled = min(t.ticks, runner.timing.window)
-    over = f"{t.ticks} ticks" if sampled == t.ticks else f"the last {sampled} of {t.ticks} ticks"
-    console.print(
-        f"loop timing over {over}: period {t.period_mean * 1e3:.3f} ms (nominal "
-        f"{nominal:.3f}), jitter RMS {t.jitter_rms * 1e3:.3f} ms, p99 {t.jitter_p99 * 1e3:.3f} ms;"
-        f" compute p50 {t.compute_p50 * 1e3:.3f} ms, p99 {t.compute_p99 * 1e3:.3f} ms, max "
-        f"{t.compute_max * 1e3:.2f} ms; {t.overruns} overruns"
-    )
+    console.print(f"loop timing: {runner.timing.describe()}")
     if runner.error is not None:
         console.print(f"[bold red]the control loop stopped:[/] {runner.error}")
 

@@ -11,7 +11,7 @@ from cartesio_cli.behave.robot import ClientRobot, InProcessRobot
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.session import Session
 
-__all__ = ["behaviour_stack", "connect", "open_session"]
+__all__ = ["behaviour_stack", "connect", "open_session", "open_threaded"]
 
 
 def behaviour_stack(cls: type[Behaviour], path: Path) -> Path:
@@ -40,6 +40,24 @@ def open_session(
     if video is not None:
         session.record_video(video)
     return session, InProcessRobot(session)
+
+
+def open_threaded(session: Session, cls: type[Behaviour], path: Path) -> tuple[Any, ClientRobot]:
+    """A real-time runner for ``session`` (not started) and the client robot that drives it.
+
+    The snapshots carry the task links' poses (the behaviour reads them with ``frame_pose``);
+    the runner's timing window spans the behaviour's whole budget.
+    """
+    from cartesio_cli.record.recorder import task_frames
+    from cartesio_cli.runtime.client import CartesianClient, LocalTransport
+    from cartesio_cli.runtime.runner import RealtimeRunner
+    from cartesio_cli.stack.loader import load_problem
+
+    window = max(10_000, round(cls.budget / session.loop.dt))
+    runner = RealtimeRunner(session.loop, frames=task_frames(session.loop), timing_window=window)
+    scene = load_problem(behaviour_stack(cls, path)).scene
+    client = CartesianClient(LocalTransport(runner, source="behaviour"))
+    return runner, ClientRobot(client, scene)
 
 
 def connect(scene: list[dict[str, Any]] | None = None) -> ClientRobot:

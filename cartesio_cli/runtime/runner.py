@@ -84,6 +84,18 @@ class TimingStats:
         """Recorded compute times (s), oldest first (a copy)."""
         return self._ordered(self._computes)
 
+    def describe(self) -> str:
+        """One line: period and jitter, overruns, compute percentiles (ms)."""
+        t = self.summary()
+        sampled = min(t.ticks, self.window)
+        window = "" if sampled == t.ticks else f" (periods and compute: the last {sampled} ticks)"
+        return (
+            f"period {t.period_mean * 1e3:.3f} ms (nominal {self.period * 1e3:.3f}), jitter RMS "
+            f"{t.jitter_rms * 1e3:.3f} ms, p99 {t.jitter_p99 * 1e3:.3f} ms; {t.overruns} of "
+            f"{t.ticks} ticks longer than the period; compute p50 {t.compute_p50 * 1e3:.3f} ms, "
+            f"p99 {t.compute_p99 * 1e3:.3f} ms, max {t.compute_max * 1e3:.2f} ms{window}"
+        )
+
     def summary(self) -> TimingSummary:
         """Jitter (RMS and p99 of |period − nominal|) and compute-time percentiles."""
         periods, computes = self.periods, self.computes
