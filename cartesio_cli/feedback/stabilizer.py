@@ -18,8 +18,8 @@ The washout ``T`` is what keeps the stabilizer safe at rest. Without it, a stead
 moves the CoP forward, so the CoM shift settles at ``Kτ / (1 − Kτ)`` times the initial
 error — more on a compliant robot, whose CoM moves further than commanded, and unbounded
 once that product reaches 1 — until the robot leans onto a foot edge and falls (G1 in
-MuJoCo did within 3 s of standing still). Steady errors leave
-through the washout; pushes, faster than ``T``, get the compliant response.
+MuJoCo did within 3 s of standing still). Steady errors leave through the washout;
+pushes, faster than ``T``, get the compliant response.
 """
 
 from __future__ import annotations
