@@ -169,12 +169,14 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
 
     constraints = [spec(c, "constraints") for c in _label_list(data, "constraints", fail)]
     regularization = [spec(r, "regularization") for r in _label_list(data, "regularization", fail)]
+    used = set(specs)
     for t in list(specs.values()):
         if t.type == "Subtask":
             assert t.subtask_of is not None
             parent = spec(t.subtask_of, t.label)
             if parent.type not in TASK_TYPES or parent.type == "Subtask":
                 raise t.error(f"'{t.subtask_of}' is a {parent.type}, not a task", "task")
+    subtask_parents = [s for label, s in specs.items() if label not in used]
 
     options = _parse_solver_options(data.get("solver_options"), fail, warnings)
     robot = data.get("robot")
@@ -210,6 +212,7 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
         feedback=[dict(m) for m in feedback],
         source=path,
         warnings=warnings,
+        subtask_parents=subtask_parents,
     )
 
 

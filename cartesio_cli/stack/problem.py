@@ -138,6 +138,9 @@ class Problem:
     feedback: list[dict[str, Any]] = field(default_factory=list)
     source: Path | None = None
     warnings: list[str] = field(default_factory=list)
+    # Tasks defined in the file and used only as a Subtask's parent (not listed in a level):
+    # CartesI/O needs the parent to be defined, not stacked.
+    subtask_parents: list[TaskSpec] = field(default_factory=list)
 
     @classmethod
     def of(cls, item: TaskSpec | Level | Problem) -> Problem:
@@ -163,11 +166,12 @@ class Problem:
         )
 
     def all_tasks(self) -> list[TaskSpec]:
-        """Every task and constraint spec, levels first."""
+        """Every task and constraint spec, levels first, subtask parents last."""
         return (
             [t for lv in self.levels for t in lv.tasks]
             + self.constraints
-            + [t for t in self.regularization_tasks]
+            + self.regularization_tasks
+            + self.subtask_parents
         )
 
     def task_labels(self) -> list[str]:
