@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -13,7 +12,33 @@ from rich.table import Table
 from rich.tree import Tree
 
 from cartesio_cli.behave.cli import behave
+from cartesio_cli.cli_options import (
+    DEFAULT_WEB_HOST,
+    DEFAULT_WEB_PORT,
+    BackendOpt,
+    BagStorageOpt,
+    DomainOpt,
+    DurationOpt,
+    FloatingOpt,
+    HomeOpt,
+    NoRecordOpt,
+    RateOpt,
+    RecordOpt,
+    RobotOpt,
+    SnapshotOpt,
+    SrdfOpt,
+    StackArg,
+    SubnetOpt,
+    UrdfOpt,
+    VideoOpt,
+    WebHostOpt,
+    WebOpt,
+    WebPortOpt,
+    exclusive,
+    output_path,
+)
 from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.cli import register as register_record_commands
 from cartesio_cli.repl import repl
@@ -26,7 +51,6 @@ from cartesio_cli.stack.problem import Problem
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.cartesian import CartesianTask
 from cartesio_cli.teleop import teleop
-from cartesio_cli.viz.options import DEFAULT_HOST, DEFAULT_PORT, WebHostOpt, WebOpt, WebPortOpt
 
 app = typer.Typer(
     help="Cartesian control of redundant, floating-base robots from a YAML stack.",
@@ -37,28 +61,16 @@ app = typer.Typer(
 console = Console()
 err_console = Console(stderr=True)
 
-RobotOpt = Annotated[Path | None, typer.Option("--robot", help="Robot file (robots/<name>.yaml).")]
-UrdfOpt = Annotated[
-    str | None,
-    typer.Option("--urdf", help="URDF (path or package:// URI), instead of a robot file."),
-]
-SrdfOpt = Annotated[str | None, typer.Option("--srdf", help="SRDF to go with --urdf.")]
-FloatingOpt = Annotated[
-    bool, typer.Option("--floating-base", help="With --urdf: add a free-flyer root joint.")
-]
-HomeOpt = Annotated[
-    str | None, typer.Option("--home", help="With --srdf: group_state used as home posture.")
-]
-RecordOpt = Annotated[
-    Path | None, typer.Option("--record", help="Bag folder (default bags/<stack>-<time>).")
-]
-NoRecordOpt = Annotated[bool, typer.Option("--no-record", help="Do not record the run.")]
-BagStorageOpt = Annotated[str, typer.Option("--bag-storage", help="mcap or sqlite3.")]
-
 
 def _source(
     robot: Path | None, urdf: str | None, srdf: str | None, floating: bool, home: str | None
 ) -> RobotSource:
+    exclusive(robot=robot, urdf=urdf)
+    if urdf is None and (srdf is not None or floating or home is not None):
+        given = [
+            f for f, v in (("--srdf", srdf), ("--floating-base", floating), ("--home", home)) if v
+        ]
+        raise CartesioError(f"{', '.join(given)} only apply with --urdf")
     return RobotSource(robot_file=robot, urdf=urdf, srdf=srdf, floating_base=floating, home=home)
 
 
@@ -110,7 +122,7 @@ def _hierarchy(problem: Problem, robot: RobotModel, controller: IkController) ->
 
 @app.command()
 def check(
-    stack: Annotated[Path, typer.Argument(help="Stack file (CartesI/O problem description).")],
+    stack: StackArg,
     robot: RobotOpt = None,
     urdf: UrdfOpt = None,
     srdf: SrdfOpt = None,
@@ -203,13 +215,10 @@ def _violations(count: int) -> str:
 
 @app.command()
 def run(
-    stack: Annotated[Path, typer.Argument(help="Stack file.")],
-    duration: Annotated[
-        float | None,
-        typer.Option(help="Control time to run, s (default 5; with --ros: until Ctrl-C)."),
-    ] = None,
-    rate: Annotated[float, typer.Option(help="Control rate, Hz.")] = 1000.0,
-    backend: Annotated[str, typer.Option(help="kinematic or mujoco.")] = "kinematic",
+    stack: StackArg,
+    duration: DurationOpt = None,
+    rate: RateOpt = 1000.0,
+    backend: BackendOpt = "kinematic",
     feedback: Annotated[
         bool, typer.Option("--feedback", help="Feed the measured state back (closed loop).")
     ] = False,
@@ -219,24 +228,16 @@ def run(
     viewer: Annotated[
         bool, typer.Option("--viewer", help="Open MuJoCo's viewer (needs a display).")
     ] = False,
-    video: Annotated[
-        Path | None, typer.Option("--video", help="Write an MP4 of the simulation (MuJoCo).")
-    ] = None,
-    snapshot: Annotated[
-        Path | None, typer.Option("--snapshot", help="Save a PNG of the final state (MuJoCo).")
-    ] = None,
+    video: VideoOpt = None,
+    snapshot: SnapshotOpt = None,
     web: WebOpt = False,
-    web_port: WebPortOpt = DEFAULT_PORT,
-    web_host: WebHostOpt = DEFAULT_HOST,
+    web_port: WebPortOpt = DEFAULT_WEB_PORT,
+    web_host: WebHostOpt = DEFAULT_WEB_HOST,
     ros: Annotated[
         bool, typer.Option("--ros", help="Serve the ROS 2 API under /cartesian (real time).")
     ] = False,
-    domain_id: Annotated[
-        int | None, typer.Option("--domain-id", help="ROS_DOMAIN_ID (default: the environment's).")
-    ] = None,
-    subnet: Annotated[
-        bool, typer.Option("--subnet", help="Discover peers on the subnet, not only this host.")
-    ] = False,
+    domain_id: DomainOpt = None,
+    subnet: SubnetOpt = False,
     record: RecordOpt = None,
     no_record: NoRecordOpt = False,
     bag_storage: BagStorageOpt = "mcap",
@@ -247,8 +248,8 @@ def run(
     home: HomeOpt = None,
 ) -> None:
     """Run the stack's controller on a backend, record it, and print a summary."""
-    if duration is not None and duration <= 0:
-        raise CartesioError(f"--duration must be positive, got {duration}")
+    exclusive(record=record, no_record=no_record)
+    exclusive(ros=ros, web=web)
     session = Session.build(
         stack, _source(robot, urdf, srdf, floating_base, home), rate, backend, feedback
     )
@@ -346,6 +347,37 @@ def _run_with_web(session: Session, host: str, port: int, duration: float) -> Ru
     return session.loop.stats
 
 
+@app.command()
+def examples(
+    copy: Annotated[
+        Path | None,
+        typer.Option("--copy", help="Copy them into this folder, to edit.", parser=output_path),
+    ] = None,
+) -> None:
+    """List the shipped robots, stacks and behaviours (usable by name: cartesio run panda)."""
+    from cartesio_cli.shipped import shipped, shipped_root
+
+    console.print(f"shipped with cartesio, in {shipped_root()}:")
+    for folder, pattern in (("robots", "*.yaml"), ("stacks", "*.yaml"), ("behaviors", "*.py")):
+        names = sorted(p.stem for p in shipped(folder).glob(pattern))
+        console.print(f"  [bold]{folder}[/]: {', '.join(names)}")
+    if copy is None:
+        return
+    import shutil
+
+    folders = ("robots", "stacks", "behaviors")
+    taken = [copy / f / p.name for f in folders for p in shipped(f).iterdir() if p.is_file()]
+    existing = [p for p in taken if p.exists()]
+    if existing:
+        raise CartesioError(f"would overwrite {existing[0]} ({len(existing)} files exist)")
+    try:
+        for folder in folders:
+            shutil.copytree(shipped(folder), copy / folder, dirs_exist_ok=True)
+    except OSError as exc:
+        raise CartesioError(f"cannot copy the examples: {exc}", file=copy) from None
+    console.print(f"copied to {copy} (stacks name their robot as ../robots/<name>.yaml)")
+
+
 app.add_typer(ros_app, name="ros")
 app.command()(behave)
 app.command()(repl)
@@ -353,13 +385,22 @@ app.command()(teleop)
 register_record_commands(app)  # replay, diff, plot, info, recover
 
 
+@app.callback()
+def _options(
+    debug: Annotated[
+        bool,
+        typer.Option(
+            "--debug", help="Show the traceback of an internal error (or CARTESIO_DEBUG=1)."
+        ),
+    ] = False,
+) -> None:
+    """Cartesian control of redundant, floating-base robots from a YAML stack."""
+    # --debug is taken off the command line (anywhere on it) by cartesio_cli.entry.run_app.
+
+
 def main() -> None:
-    """Console entry point: user errors print one line, never a traceback."""
-    try:
-        app()
-    except CartesioError as exc:
-        err_console.print(f"[bold red]error:[/] {exc.format()}", highlight=False)
-        sys.exit(2)
+    """Console entry point: one line per error, never a traceback (see :mod:`entry`)."""
+    run_app(app)
 
 
 if __name__ == "__main__":

@@ -80,13 +80,14 @@ def test_the_bag_reads_with_an_empty_typestore(panda_bag: Path) -> None:
     assert joints.name[0] == "panda_joint1" and len(joints.position) == 7
     task = seen["/cartesian/EndEffector/state"]
     assert task.header.frame_id == "panda_link0" and task.distal_link == "panda_hand_tcp"
-    assert task.has_pose and task.control_mode == "position" and task.gain == 0.05
+    assert task.base_link == "panda_link0" and task.type == "Cartesian"
+    assert task.has_pose and task.control_mode == "position" and task.task_lambda == 0.05
     assert {t.child_frame_id for t in seen[topics.TF].transforms} == {"ci/panda_hand_tcp"}
     assert seen[topics.TRANSITIONS].target == "reach"
     meta = recording_metadata(panda_bag)
     assert meta["robot"]["repo_path"] == "robots/panda.yaml" and meta["rate"] == 1000.0
     assert meta["stack"]["text"] == PANDA.read_text() and meta["git"].get("revision")
-    assert {"cartesio", "rosbags", "pin"} <= set(meta["versions"])
+    assert {"cartesio-cli", "rosbags", "pin"} <= set(meta["versions"])
 
 
 def test_the_bag_reads_with_the_mcap_library(panda_bag: Path) -> None:
@@ -147,13 +148,13 @@ def test_a_changed_gain_fails_the_diff_at_the_first_differing_time(
     # The target starts at t=0: the motion differs within the first ticks.
     first = failed[topics.JOINT_STATES].first_time
     assert first is not None and 0.0 < first <= 0.01
-    assert failed["/cartesian/EndEffector/state"].first_field.startswith(("gain", "error"))
+    assert failed["/cartesian/EndEffector/state"].first_field.startswith(("task_lambda", "error"))
 
     runner = CliRunner(env={"COLUMNS": "200"})
     done = runner.invoke(record_app, ["diff", str(panda_bag), str(result.path), "--tol", "1e-9"])
     assert done.exit_code == 1, done.output
     assert "/joint_states" in done.output and re.search(r"t=0\.00\d s", done.output)
-    assert "first: /cartesian/EndEffector/state from t=0.000 s (gain)" in done.output
+    assert "first: /cartesian/EndEffector/state from t=0.000 s (task_lambda)" in done.output
     same = runner.invoke(record_app, ["diff", str(panda_bag), str(panda_bag)])
     assert same.exit_code == 0 and "agree within tolerance" in same.output
     loose = runner.invoke(

@@ -22,6 +22,16 @@ from cartesio_cli.behave.runner import (
     load_behaviour,
     run_behaviour,
 )
+from cartesio_cli.cli_options import (
+    BACKENDS,
+    NoRecordOpt,
+    OptionalRateOpt,
+    RecordOpt,
+    VideoOpt,
+    behaviour_path,
+    choice,
+    exclusive,
+)
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.stack.loader import load_problem
 
@@ -31,25 +41,29 @@ console = Console()
 
 
 def behave(
-    file: Annotated[Path, typer.Argument(help="Behaviour file (behaviors/<name>.py).")],
-    backend: Annotated[str, typer.Option(help="kinematic or mujoco (in-process runs).")] = "mujoco",
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="Behaviour file, or a shipped behaviour's name (pick_box).",
+            parser=behaviour_path,
+        ),
+    ],
+    backend: Annotated[
+        str,
+        typer.Option(
+            "--backend",
+            help="kinematic or mujoco (in-process runs; behaviours are meant for physics).",
+            parser=choice(*BACKENDS),
+        ),
+    ] = "mujoco",
     connect: Annotated[
         bool,
         typer.Option("--connect", help="Drive a running `cartesio run --ros` server instead."),
     ] = False,
-    video: Annotated[
-        Path | None, typer.Option("--video", help="Write an MP4 of the run (MuJoCo).")
-    ] = None,
-    rate: Annotated[
-        float | None, typer.Option(help="Control rate, Hz (default: the behaviour's).")
-    ] = None,
-    record: Annotated[
-        Path | None,
-        typer.Option(
-            "--record", help="Bag of the run and its transitions (default bags/<file>-<time>)."
-        ),
-    ] = None,
-    no_record: Annotated[bool, typer.Option("--no-record", help="Do not record the run.")] = False,
+    video: VideoOpt = None,
+    rate: OptionalRateOpt = None,
+    record: RecordOpt = None,
+    no_record: NoRecordOpt = False,
     realtime: Annotated[
         bool,
         typer.Option(
@@ -60,6 +74,7 @@ def behave(
     ] = False,
 ) -> None:
     """Run a behaviour (a state machine) against a backend, or a running server."""
+    exclusive(record=record, no_record=no_record)
     cls = load_behaviour(file)
     behaviour = cls()
     session: Any = None

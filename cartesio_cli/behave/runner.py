@@ -16,6 +16,7 @@ from cartesio_cli.behave.machine import Behaviour, check_behaviour
 from cartesio_cli.behave.robot import Robot
 from cartesio_cli.behave.steps import BehaviourTimeoutError
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.textfiles import read_text
 
 __all__ = [
     "BehaviourResult",
@@ -151,8 +152,18 @@ def load_behaviour(path: str | Path) -> type[Behaviour]:
     :class:`Behaviour` subclass.
     """
     path = Path(path)
-    if not path.exists():
-        raise CartesioError("behaviour file not found", file=path)
+    source = read_text(path, "behaviour file")
+    if path.suffix != ".py":
+        raise CartesioError("a behaviour file is a Python file (.py)", file=path)
+    try:
+        compile(source, str(path), "exec")
+    except (SyntaxError, ValueError) as exc:
+        line = getattr(exc, "lineno", None)
+        raise CartesioError(
+            f"not valid Python: {exc.msg if isinstance(exc, SyntaxError) else exc}",
+            file=path,
+            line=line,
+        ) from None
     module_name = f"cartesio_behaviour_{path.stem}_{abs(hash(path.resolve()))}"
     spec = importlib.util.spec_from_file_location(module_name, path)
     if spec is None or spec.loader is None:

@@ -13,33 +13,82 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from cartesio_cli.cli_options import (
+    OptionalBackendOpt,
+    input_path,
+    number_in,
+    output_path,
+    stack_path,
+)
 from cartesio_cli.errors import CartesioError
 
 console = Console()
 
-BagArg = Annotated[Path, typer.Argument(help="A recording (rosbag2 folder).")]
-TolOpt = Annotated[float, typer.Option("--tol", help="Absolute tolerance of every number.")]
+BagArg = Annotated[Path, typer.Argument(help="A recording (rosbag2 folder).", parser=input_path)]
+TolOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--tol",
+        help="One absolute tolerance for every number (default: per quantity, see --explain).",
+        parser=number_in(0, 1e6),
+    ),
+]
 TopicTolOpt = Annotated[
     list[str] | None,
     typer.Option("--topic-tol", help="PATTERN=TOL for matching topics, e.g. '/sim/*=1e-6'."),
+]
+QuantityTolOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--quantity-tol", help="QUANTITY=TOL, e.g. 'velocity=1e-5' (quantities: --explain)."
+    ),
 ]
 IgnoreOpt = Annotated[
     list[str] | None,
     typer.Option("--ignore", help="Topic pattern to leave out (repeatable)."),
 ]
+ExplainOpt = Annotated[
+    bool,
+    typer.Option("--explain", help="Print the tolerance of each quantity, and why."),
+]
 
 
-def _topic_tolerances(items: list[str] | None) -> dict[str, float]:
+def _assignments(items: list[str] | None, flag: str) -> dict[str, float]:
+    """``NAME=TOL`` items as a mapping (finite tolerances >= 0)."""
     out: dict[str, float] = {}
     for item in items or []:
-        pattern, _, value = item.rpartition("=")
+        name, _, text = item.rpartition("=")
         try:
-            out[pattern] = float(value)
+            value = float(text)
         except ValueError:
-            raise CartesioError(f"--topic-tol expects PATTERN=NUMBER, got {item!r}") from None
-        if not pattern:
-            raise CartesioError(f"--topic-tol expects PATTERN=NUMBER, got {item!r}")
+            value = -1.0
+        if not name or not 0 <= value < float("inf"):
+            raise CartesioError(f"{flag} expects NAME=TOL with a finite TOL >= 0, got {item!r}")
+        out[name] = value
     return out
+
+
+def _patterns(items: list[str] | None, flag: str) -> tuple[str, ...]:
+    for item in items or []:
+        if not item or not item.isprintable():
+            raise CartesioError(f"{flag} expects a topic pattern such as '/cartesian/*'")
+    return tuple(items or ())
+
+
+def _explain(tolerances: object) -> None:
+    from cartesio_cli.record.tolerance import Tolerances
+
+    assert isinstance(tolerances, Tolerances)
+    table = Table(title=f"tolerances (control period {tolerances.dt:g} s), first match wins")
+    for column in ("quantity", "unit", "tolerance", "fields", "why"):
+        table.add_column(column, justify="right" if column == "tolerance" else "left")
+    for name, unit, value, fields, meaning in tolerances.explain():
+        table.add_row(name, unit, f"{value:g}", fields, meaning)
+    console.print(table)
+    console.print(
+        "Topics left out: /cartesio/timing (wall clock) and /cartesio/metadata; the run "
+        "settings (stack, robot, rate, backend) are compared and reported separately."
+    )
 
 
 def _print_report(report: object) -> None:
@@ -59,6 +108,8 @@ def _print_report(report: object) -> None:
         if t.missing_a or t.missing_b:
             first += f" ({t.missing_b} only in A, {t.missing_a} only in B)"
         status = "[green]ok[/]" if t.ok else f"[red]beyond {t.tolerance:g}[/]"
+        if t.ok and t.max_abs > 0:
+            status += f" (≤ {t.max_tolerance:g})"
         table.add_row(t.topic, counts, f"{t.max_abs:.3g}", t.max_field, first, status)
     console.print(table)
     for name in report.only_in_a:
@@ -79,29 +130,57 @@ def _print_report(report: object) -> None:
 
 
 def diff(
-    a: Annotated[Path, typer.Argument(help="Reference recording.")],
-    b: Annotated[Path, typer.Argument(help="Recording to compare.")],
-    tol: TolOpt = 1e-9,
+    a: Annotated[
+        Path | None, typer.Argument(help="Reference recording.", parser=input_path)
+    ] = None,
+    b: Annotated[
+        Path | None, typer.Argument(help="Recording to compare.", parser=input_path)
+    ] = None,
+    tol: TolOpt = None,
     topic_tol: TopicTolOpt = None,
+    quantity_tol: QuantityTolOpt = None,
     ignore: IgnoreOpt = None,
     topic: Annotated[
         list[str] | None, typer.Option("--topic", help="Only topics matching (repeatable).")
     ] = None,
     json_out: Annotated[
-        Path | None, typer.Option("--json", help="Also write the report as JSON.")
+        Path | None,
+        typer.Option("--json", help="Also write the report as JSON.", parser=output_path),
     ] = None,
+    explain: ExplainOpt = False,
 ) -> None:
     """Compare two recordings topic by topic; exit 1 if they differ beyond tolerance."""
-    from cartesio_cli.record.diff import DEFAULT_IGNORE, diff_bags
+    from cartesio_cli.record.diff import DEFAULT_IGNORE, diff_bags, run_period
+    from cartesio_cli.record.tolerance import Tolerances
 
+    quantities = _assignments(quantity_tol, "--quantity-tol")
+    try:
+        tolerances = Tolerances(
+            dt=run_period(a) if a is not None else 1e-3,
+            uniform=tol,
+            per_topic=_assignments(topic_tol, "--topic-tol"),
+            per_quantity=quantities,
+        )
+    except ValueError as exc:
+        raise CartesioError(f"--quantity-tol: {exc}") from None
+    if explain:
+        _explain(tolerances)
+        if a is None:
+            return
+    if a is None or b is None:
+        raise CartesioError("diff needs two recordings: cartesio diff A B (or --explain)")
+    only = _patterns(topic, "--topic")
     report = diff_bags(
         a,
         b,
         tol=tol,
-        topic_tol=_topic_tolerances(topic_tol),
-        only=topic or (),
-        ignore=(*DEFAULT_IGNORE, *(ignore or ())),
+        topic_tol=tolerances.per_topic,
+        only=only,
+        ignore=(*DEFAULT_IGNORE, *_patterns(ignore, "--ignore")),
+        quantity_tol=quantities,
     )
+    if only and not report.topics:
+        raise CartesioError(f"no topic of {a} matches --topic {' '.join(only)}")
     _gate(report, json_out)
 
 
@@ -120,18 +199,18 @@ def _gate(report: object, json_out: Path | None = None) -> None:
 def replay(
     bag: BagArg,
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="New bag (default: BAG-replay).")
+        Path | None,
+        typer.Option("--out", "-o", help="New bag (default: BAG-replay).", parser=output_path),
     ] = None,
     stack: Annotated[
-        Path | None, typer.Option("--stack", help="Replay against another stack file.")
+        Path | None,
+        typer.Option("--stack", help="Replay against another stack file.", parser=stack_path),
     ] = None,
-    backend: Annotated[
-        str | None, typer.Option(help="Override the recorded backend (kinematic, mujoco).")
-    ] = None,
+    backend: OptionalBackendOpt = None,
     check: Annotated[
         bool, typer.Option("--diff/--no-diff", help="Diff the replay against the recording.")
     ] = True,
-    tol: TolOpt = 1e-9,
+    tol: TolOpt = None,
     topic_tol: TopicTolOpt = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite --out if it exists.")] = False,
 ) -> None:
@@ -150,13 +229,16 @@ def replay(
         result = run_replay(bag, target, stack=stack, backend=backend)
     console.print(f"replayed {result.ticks} ticks, {result.commands} commands → {result.path}")
     if check:
-        _gate(diff_bags(bag, target, tol=tol, topic_tol=_topic_tolerances(topic_tol)))
+        _gate(diff_bags(bag, target, tol=tol, topic_tol=_assignments(topic_tol, "--topic-tol")))
 
 
 def plot(
     bag: BagArg,
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Folder for the PNGs (default BAG/plots).")
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Folder for the PNGs (default BAG/plots).", parser=output_path
+        ),
     ] = None,
 ) -> None:
     """Write PNGs: task errors, references vs actual, joints vs limits, loop timing."""

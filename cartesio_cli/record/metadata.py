@@ -3,6 +3,12 @@
 Stored as JSON in the bag (the first message of ``/cartesio/metadata`` and the
 ``cartesio.metadata`` entry of ``metadata.yaml``'s ``custom_data``) so that replay can
 rebuild the same controller from the bag alone.
+
+What defines the run is machine-independent: file texts and digests, files inside this
+checkout by their repository path, URDF/SRDF by the URI the robot file gives, settings,
+joints and limits. What is machine- or run-specific by design is kept apart and never
+compared by ``cartesio diff``: ``created``, ``command_line``, ``host`` (CPU, BLAS kernel),
+``versions``, ``git`` and the absolute ``path`` of files outside the checkout.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ import numpy as np
 FORMAT = "cartesio-recording"
 FORMAT_VERSION = 1
 PACKAGES = (
-    "cartesio", "pin", "piqp", "daqp", "numpy", "scipy", "ruckig", "mujoco", "rosbags",
+    "cartesio-cli", "pin", "piqp", "daqp", "numpy", "scipy", "ruckig", "mujoco", "rosbags",
     "example-robot-data",
 )  # fmt: skip
 
@@ -67,9 +73,11 @@ def _file_entry(path: Path | None) -> dict[str, Any]:
     if path is None:
         return {}
     path = Path(path).resolve()
-    entry: dict[str, Any] = {"path": str(path)}
+    entry: dict[str, Any] = {}
     if path.is_relative_to(project_root()):
         entry["repo_path"] = str(path.relative_to(project_root()))
+    else:
+        entry["path"] = str(path)  # machine-specific: only for files outside the checkout
     if path.is_file():
         data = path.read_bytes()
         entry["sha256"] = hashlib.sha256(data).hexdigest()
@@ -78,10 +86,28 @@ def _file_entry(path: Path | None) -> dict[str, Any]:
     return entry
 
 
-def _digest(path: Path | None) -> dict[str, Any]:
+def _digest(path: Path | None, uri: str = "") -> dict[str, Any]:
     entry = _file_entry(path)
     entry.pop("text", None)
+    if uri.startswith("package://"):
+        entry["uri"] = uri  # resolves on any machine with the same robot data
+        entry.pop("path", None)
     return entry
+
+
+def host_info() -> dict[str, Any]:
+    """The machine a run was recorded on (its BLAS kernel decides the last bits)."""
+    info: dict[str, Any] = {"machine": platform.machine(), "system": platform.system()}
+    try:
+        from threadpoolctl import threadpool_info
+
+        kernels = sorted(
+            {str(i.get("architecture")) for i in threadpool_info() if "architecture" in i}
+        )
+        info["blas_kernels"] = kernels
+    except Exception:  # informational only
+        pass
+    return info
 
 
 def _finite(values: np.ndarray) -> list[float | None]:
@@ -106,8 +132,8 @@ def collect_metadata(session: Any, stack_text: str | None = None) -> dict[str, A
         "robot": {
             **_file_entry(config.source),
             "name": config.name,
-            "urdf": _digest(config.urdf),
-            "srdf": _digest(config.srdf),
+            "urdf": _digest(config.urdf, config.urdf_uri),
+            "srdf": _digest(config.srdf, config.srdf_uri),
             "floating_base": bool(config.floating_base),
             "home": config.home,
         },
@@ -125,4 +151,5 @@ def collect_metadata(session: Any, stack_text: str | None = None) -> dict[str, A
         },
         "versions": package_versions(),
         "git": git_info(),
+        "host": host_info(),
     }

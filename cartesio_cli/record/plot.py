@@ -19,8 +19,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from cartesio_cli.errors import CartesioError  # noqa: E402
 from cartesio_cli.record import topics  # noqa: E402
-from cartesio_cli.record.bag import Bag, recording_metadata  # noqa: E402
+from cartesio_cli.record.bag import Bag, bag_files, recording_metadata  # noqa: E402
 from cartesio_cli.record.series import Series, collect, position  # noqa: E402
 
 MAX_POINTS = 1500
@@ -149,10 +150,13 @@ def plot_timing(series: Series, out: Path, title: str) -> Path | None:
 
 def plot_bag(path: str | Path, out: str | Path | None = None) -> list[Path]:
     """Write every plot of a recording into ``out`` (default: ``<bag>/plots``)."""
-    folder = Path(path)
+    folder = bag_files(path).folder  # a clear error if it is not a recording
     target = Path(out) if out is not None else folder / "plots"
-    target.mkdir(parents=True, exist_ok=True)
     meta = recording_metadata(folder)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CartesioError(f"cannot create the plot folder: {exc.strerror}", file=target) from None
     with Bag(folder) as bag:
         names = _task_names(bag)
         extractors: dict[str, Any] = {topics.task_topic(n, "state"): _task_state for n in names}

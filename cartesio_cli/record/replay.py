@@ -75,18 +75,27 @@ def robot_source(meta: dict[str, Any]) -> RobotSource:
         same, existing = _locate(entry)
         if same is not None:
             return RobotSource(robot_file=same)
-        where = existing or (Path(entry["path"]) if entry.get("path") else None)
+        where = existing or next(iter(_candidates(entry)), None)
         base = where.parent if where is not None else Path.cwd()
         return _TextRobotSource(text=entry["text"], base=base, origin=where)
-    urdf = entry.get("urdf", {}).get("path")
+    urdf = _described_file(entry.get("urdf", {}))
     if not urdf:
         raise CartesioError("the recording names no robot file and no URDF")
     return RobotSource(
         urdf=urdf,
-        srdf=entry.get("srdf", {}).get("path"),
+        srdf=_described_file(entry.get("srdf", {})),
         floating_base=bool(entry.get("floating_base")),
         home=entry.get("home"),
     )
+
+
+def _described_file(entry: dict[str, Any]) -> str | None:
+    """A recorded URDF/SRDF: its URI, path in this checkout, or absolute path."""
+    if entry.get("uri"):
+        return str(entry["uri"])
+    if entry.get("repo_path"):
+        return str(project_root() / entry["repo_path"])
+    return entry.get("path")
 
 
 def stack_problem(meta: dict[str, Any], override: Path | None, workdir: Path) -> Problem:
@@ -100,7 +109,7 @@ def stack_problem(meta: dict[str, Any], override: Path | None, workdir: Path) ->
     text = entry.get("text")
     if text is None:
         raise CartesioError("the recording has no stack text (the stack was built in code)")
-    name = Path(entry.get("path") or "stack.yaml").name
+    name = Path(entry.get("path") or entry.get("repo_path") or "stack.yaml").name
     path = workdir / name
     path.write_text(text)
     return load_problem(path)

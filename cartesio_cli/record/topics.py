@@ -234,7 +234,7 @@ def _task_plans(layout: Layout, name: str, pose_every: int) -> list[TopicPlan]:
         src = {
             **_time_sources(rows),
             "active": rows[:, o] != 0,
-            "gain": rows[:, o + 1],
+            "task_lambda": rows[:, o + 1],
             "weight": rows[:, w0 : w0 + rows_n],
             "error": rows[:, e0 : e0 + rows_n],
         }
@@ -252,15 +252,16 @@ def _task_plans(layout: Layout, name: str, pose_every: int) -> list[TopicPlan]:
 
     def build_state(strings: tuple[str, ...]) -> CdrTemplate:
         mode, state, base = strings
-        t = CdrTemplate()
+        t = CdrTemplate()  # in the field order of interfaces/cartesio_msgs/msg/TaskState.msg
         t.header(base)
         t.string(task.name)
         t.string(task.kind)
+        t.string(base)
         t.string(task.distal_link)
         t.boolean("active")
         t.string(mode)
         t.string(state)
-        t.f64("gain")
+        t.f64("task_lambda")
         t.f64_seq("weight", rows_n)
         t.f64_seq("error", rows_n)
         t.boolean(value=has_pose)
@@ -273,6 +274,8 @@ def _task_plans(layout: Layout, name: str, pose_every: int) -> list[TopicPlan]:
                 t.f64_array(None, 6, 0.0)
                 t.f64(value=1.0)  # identity quaternion w
             t.f64_array(None, 6)
+        t.strings([])  # posture_names, posture_reference: live topic only
+        t.f64_seq(None, 0)
         return t
 
     variant = [o + 2, o + 3, o + 4]

@@ -217,7 +217,7 @@ def summary(meta: dict[str, Any]) -> dict[str, str]:
         "cartesio.backend": meta.get("backend", ""),
         "cartesio.rate": f"{meta.get('rate', 0):g}",
         "cartesio.git": meta.get("git", {}).get("revision", ""),
-        "cartesio.version": meta.get("versions", {}).get("cartesio", ""),
+        "cartesio.version": meta.get("versions", {}).get("cartesio-cli", ""),
     }
     return {k: str(v) for k, v in entries.items()}
 

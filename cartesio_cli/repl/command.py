@@ -5,38 +5,41 @@ from __future__ import annotations
 import contextlib
 from typing import Any
 
-from cartesio_cli.repl.connection import ClientFactory, Link, open_link
-from cartesio_cli.repl.console import interact
-from cartesio_cli.repl.namespace import banner, build_namespace
-from cartesio_cli.repl.options import (
-    DEFAULTS,
+from cartesio_cli.cli_options import (
+    DEFAULT_WEB_HOST,
+    DEFAULT_WEB_PORT,
     BackendOpt,
     ConnectOpt,
     DomainOpt,
+    LocalStackArg,
+    PlayTargetsOpt,
     RateOpt,
     RobotOpt,
-    StackArg,
-    TargetsOpt,
-    standalone,
+    WebHostOpt,
+    WebOpt,
+    WebPortOpt,
 )
+from cartesio_cli.entry import run_command
+from cartesio_cli.repl.connection import ClientFactory, Link, open_link
+from cartesio_cli.repl.console import interact
+from cartesio_cli.repl.namespace import banner, build_namespace
 from cartesio_cli.session import RobotSource
-from cartesio_cli.viz.options import DEFAULT_HOST, DEFAULT_PORT, WebHostOpt, WebOpt, WebPortOpt
 
 # Replaced in tests (or by another middleware) to build the --connect client.
 CLIENT_FACTORY: ClientFactory | None = None
 
 
 def repl(
-    stack: StackArg = None,
+    stack: LocalStackArg = None,
     connect: ConnectOpt = False,
     domain_id: DomainOpt = None,
-    rate: RateOpt = DEFAULTS["rate"],
-    backend: BackendOpt = DEFAULTS["backend"],
+    rate: RateOpt = 1000.0,
+    backend: BackendOpt = "kinematic",
     robot: RobotOpt = None,
-    play_targets: TargetsOpt = False,
+    play_targets: PlayTargetsOpt = False,
     web: WebOpt = False,
-    web_port: WebPortOpt = DEFAULT_PORT,
-    web_host: WebHostOpt = DEFAULT_HOST,
+    web_port: WebPortOpt = DEFAULT_WEB_PORT,
+    web_host: WebHostOpt = DEFAULT_WEB_HOST,
 ) -> None:
     """Interactive prompt: each task is a variable (LeftArm.move(dz=-0.1, t=2), status(), ...)."""
     link = open_link(
@@ -54,7 +57,7 @@ def repl(
 
 
 def run_repl(
-    link: Link, web: bool = False, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT
+    link: Link, web: bool = False, host: str = DEFAULT_WEB_HOST, port: int = DEFAULT_WEB_PORT
 ) -> None:
     """Open the prompt on ``link`` (and the web page with ``web``) until the user quits."""
     extras: dict[str, Any] = {}
@@ -74,4 +77,4 @@ def run_repl(
 
 def main() -> None:
     """``python -m cartesio_cli.repl``."""
-    standalone(repl)
+    run_command(repl)

@@ -28,6 +28,7 @@ import yaml
 
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.robot.resources import resolve_uri
+from cartesio_cli.textfiles import read_text
 
 _KNOWN_KEYS = {
     "name",
@@ -100,15 +101,17 @@ class RobotConfig:
     mujoco: dict[str, Any] = field(default_factory=dict)
     scene: list[dict[str, Any]] = field(default_factory=list)
     source: Path | None = None
+    # The URDF/SRDF as written (package:// URI or path): the same on every machine.
+    urdf_uri: str = ""
+    srdf_uri: str = ""
 
     @classmethod
     def load(cls, path: str | Path) -> RobotConfig:
         """Read and validate a robot YAML file."""
         path = Path(path)
-        if not path.exists():
-            raise CartesioError("robot file not found", file=path)
+        text = read_text(path, "robot file")
         try:
-            data = yaml.safe_load(path.read_text())
+            data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             line = mark.line + 1 if mark is not None else None
@@ -174,6 +177,8 @@ class RobotConfig:
             mujoco=typed("mujoco", dict, {}),
             scene=typed("scene", list, []),
             source=source,
+            urdf_uri=str(data["urdf"]),
+            srdf_uri=str(data.get("srdf") or ""),
         )
 
 

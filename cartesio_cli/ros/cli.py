@@ -18,6 +18,15 @@ from typing import Annotated, Any
 import typer
 import yaml
 
+from cartesio_cli.cli_options import (
+    MAX_SECONDS,
+    DomainOpt,
+    SubnetOpt,
+    TimeoutOpt,
+    number_in,
+    ros_name,
+)
+from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
 
 ros_app = typer.Typer(
@@ -27,12 +36,6 @@ ros_app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-DomainOpt = Annotated[
-    int | None, typer.Option("--domain-id", help="ROS_DOMAIN_ID (default: the environment's).")
-]
-SubnetOpt = Annotated[
-    bool, typer.Option("--subnet", help="Discover peers on the subnet, not only this host.")
-]
 JsonOpt = Annotated[bool, typer.Option("--json", help="One JSON object per line.")]
 
 
@@ -63,7 +66,10 @@ def _print(data: Any, as_json: bool) -> None:
 def list_graph(
     domain_id: DomainOpt = None,
     subnet: SubnetOpt = False,
-    wait: Annotated[float, typer.Option(help="Seconds to wait for discovery.")] = 3.0,
+    wait: Annotated[
+        float,
+        typer.Option(help="Seconds to wait for discovery.", parser=number_in(0, MAX_SECONDS)),
+    ] = 3.0,
     as_json: JsonOpt = False,
 ) -> None:
     """Nodes, topics, services and actions on the graph, with their types."""
@@ -98,11 +104,19 @@ def list_graph(
 
 @ros_app.command()
 def echo(
-    topic: Annotated[str, typer.Argument(help="Topic name, e.g. /cartesian/solution.")],
-    count: Annotated[int, typer.Option(help="Stop after this many messages (0: never).")] = 0,
+    topic: Annotated[
+        str, typer.Argument(help="Topic name, e.g. /cartesian/solution.", parser=ros_name)
+    ],
+    count: Annotated[
+        int, typer.Option(help="Stop after this many messages (0: never).", min=0)
+    ] = 0,
     once: Annotated[bool, typer.Option("--once", help="Print one message and exit.")] = False,
     timeout: Annotated[
-        float, typer.Option(help="Give up if nothing arrives for this many seconds (0: never).")
+        float,
+        typer.Option(
+            help="Give up if nothing arrives for this many seconds (0: never).",
+            parser=number_in(0, MAX_SECONDS),
+        ),
     ] = 10.0,
     domain_id: DomainOpt = None,
     subnet: SubnetOpt = False,
@@ -148,11 +162,13 @@ def echo(
 
 @ros_app.command()
 def call(
-    service: Annotated[str, typer.Argument(help="Service name, e.g. /cartesian/get_task_list.")],
+    service: Annotated[
+        str, typer.Argument(help="Service name, e.g. /cartesian/get_task_list.", parser=ros_name)
+    ],
     request: Annotated[
         str, typer.Argument(help="The request as YAML or JSON, e.g. '{data: true}'.")
     ] = "{}",
-    timeout: Annotated[float, typer.Option(help="Seconds to wait for the answer.")] = 10.0,
+    timeout: TimeoutOpt = 10.0,
     domain_id: DomainOpt = None,
     subnet: SubnetOpt = False,
     as_json: JsonOpt = False,
@@ -184,11 +200,7 @@ def call(
 
 def main() -> None:
     """Run the ``ros`` sub-app alone (``python -m cartesio_cli.ros.cli``)."""
-    try:
-        ros_app()
-    except CartesioError as exc:
-        print(f"error: {exc.format()}", file=sys.stderr)
-        sys.exit(2)
+    run_app(ros_app, "cartesio ros")
 
 
 if __name__ == "__main__":

@@ -151,9 +151,12 @@ def posture_msg(posture: dict[str, float], stamp: Time) -> JointState:
 
 
 # ---------------------------------------------------------------------- state
-def task_state_msg(task: TaskSnapshot) -> TaskState:
-    """One task of a snapshot as a TaskState message."""
+def task_state_msg(task: TaskSnapshot, stamp: Time | None = None) -> TaskState:
+    """One task of a snapshot as a TaskState message (poses in ``header.frame_id``)."""
     msg = TaskState()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = task.base_link
     msg.name = task.name
     msg.type = task.kind
     msg.active = bool(task.active)
@@ -187,7 +190,7 @@ def state_msg(snapshot: Snapshot, stamp: Time) -> State:
     msg.q = doubles(snapshot.q)
     msg.v = doubles(snapshot.v)
     msg.com = point_msg(snapshot.com)
-    msg.tasks = [task_state_msg(t) for t in snapshot.tasks.values()]
+    msg.tasks = [task_state_msg(t, stamp) for t in snapshot.tasks.values()]
     msg.solver_status = snapshot.solver_status
     msg.compute_time = float(snapshot.compute_time)
     return msg

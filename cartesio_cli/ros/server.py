@@ -16,12 +16,24 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from types import FrameType
 from typing import Annotated, Any
 
 import typer
 
+from cartesio_cli.cli_options import (
+    MAX_RATE,
+    MAX_SECONDS,
+    BackendOpt,
+    DomainOpt,
+    PlayTargetsOpt,
+    RateOpt,
+    RobotOpt,
+    StackArg,
+    SubnetOpt,
+    number_in,
+)
+from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.ros.names import NODE_NAME, STREAMS_NODE_NAME, check_task_name
 from cartesio_cli.ros.node import RosNode
@@ -199,29 +211,41 @@ def _print_ready(server: CartesianServer) -> None:
 
 
 def run_server(
-    stack: Annotated[Path, typer.Argument(help="Stack file.")],
-    rate: Annotated[float, typer.Option(help="Control rate, Hz.")] = 1000.0,
+    stack: StackArg,
+    rate: RateOpt = 1000.0,
     duration: Annotated[
-        float | None, typer.Option(help="Stop after this many seconds (default: on SIGINT).")
+        float | None,
+        typer.Option(
+            help="Stop after this many seconds (default: on SIGINT).",
+            parser=number_in(0, MAX_SECONDS, low_open=True, unit="s"),
+        ),
     ] = None,
-    domain_id: Annotated[int | None, typer.Option(help="ROS_DOMAIN_ID (0..232).")] = None,
-    subnet: Annotated[
-        bool, typer.Option("--subnet", help="Discover peers on the subnet, not only this host.")
-    ] = False,
+    domain_id: DomainOpt = None,
+    subnet: SubnetOpt = False,
     publish_rate: Annotated[
-        float | None, typer.Option(help="solution rate, Hz (default: every tick).")
+        float | None,
+        typer.Option(
+            help="solution rate, Hz (default: every tick).",
+            parser=number_in(0, MAX_RATE, low_open=True, unit="Hz"),
+        ),
     ] = None,
-    tf_rate: Annotated[float, typer.Option(help="/tf rate, Hz.")] = 100.0,
-    state_rate: Annotated[float, typer.Option(help="state and task topics rate, Hz.")] = 100.0,
-    backend: Annotated[str, typer.Option(help="kinematic or mujoco.")] = "kinematic",
-    robot: Annotated[Path | None, typer.Option(help="Robot file.")] = None,
-    targets: Annotated[
-        bool, typer.Option("--targets", help="Also play the stack's `targets:` at start.")
-    ] = False,
+    tf_rate: Annotated[
+        float,
+        typer.Option(help="/tf rate, Hz.", parser=number_in(0, MAX_RATE, low_open=True)),
+    ] = 100.0,
+    state_rate: Annotated[
+        float,
+        typer.Option(
+            help="state and task topics rate, Hz.", parser=number_in(0, MAX_RATE, low_open=True)
+        ),
+    ] = 100.0,
+    backend: BackendOpt = "kinematic",
+    robot: RobotOpt = None,
+    play_targets: PlayTargetsOpt = False,
 ) -> None:
     """Serve a stack's controller on ROS 2 (the server side of ``cartesio run --ros``)."""
     session = Session.build(stack, RobotSource(robot_file=robot), rate, backend)
-    if not targets:
+    if not play_targets:
         session.loop.schedule = None  # a server is driven by its clients
     config = ServerConfig(
         domain_id=domain_id,
@@ -239,11 +263,7 @@ def main() -> None:
     """``python -m cartesio_cli.ros.server``: user errors print one line, exit code 2."""
     app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
     app.command()(run_server)
-    try:
-        app()
-    except CartesioError as exc:
-        print(f"error: {exc.format()}", file=sys.stderr)
-        sys.exit(2)
+    run_app(app, "python -m cartesio_cli.ros.server")
 
 
 if __name__ == "__main__":

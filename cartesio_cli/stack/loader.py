@@ -22,6 +22,7 @@ from cartesio_cli.stack.problem import (
     SolverOptions,
     TaskSpec,
 )
+from cartesio_cli.textfiles import read_text
 
 COMMON_KEYS = {
     "type", "name", "active", "lambda", "lambda2", "weight", "indices", "remove_indices",
@@ -108,10 +109,9 @@ def load_problem(path: str | Path) -> Problem:
     Raises :class:`CartesioError` naming the file, line, task and key for anything wrong.
     """
     path = Path(path)
-    if not path.exists():
-        raise CartesioError("stack file not found", file=path)
+    text = read_text(path, "stack file")
     try:
-        data = yaml.load(path.read_text(), Loader=_LineLoader)  # noqa: S506 - safe loader subclass
+        data = yaml.load(text, Loader=_LineLoader)  # noqa: S506 - safe loader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc)

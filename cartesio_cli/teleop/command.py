@@ -6,18 +6,20 @@ from typing import Annotated
 
 import typer
 
-from cartesio_cli.repl.connection import ClientFactory, open_link
-from cartesio_cli.repl.options import (
-    DEFAULTS,
+from cartesio_cli.cli_options import (
     BackendOpt,
     ConnectOpt,
     DomainOpt,
+    LocalStackArg,
+    PlayTargetsOpt,
     RateOpt,
     RobotOpt,
-    StackArg,
-    TargetsOpt,
-    standalone,
+    SpeedOpt,
+    name_text,
+    number_in,
 )
+from cartesio_cli.entry import run_command
+from cartesio_cli.repl.connection import ClientFactory, open_link
 from cartesio_cli.session import RobotSource
 from cartesio_cli.teleop.app import run_keyboard
 
@@ -26,16 +28,20 @@ CLIENT_FACTORY: ClientFactory | None = None
 
 
 def teleop(
-    stack: StackArg = None,
+    stack: LocalStackArg = None,
     connect: ConnectOpt = False,
     task: Annotated[
-        str | None, typer.Option("--task", help="Task to jog first (default: the first one).")
+        str | None,
+        typer.Option(
+            "--task", help="Task to jog first (default: the first one).", parser=name_text("task")
+        ),
     ] = None,
-    speed: Annotated[float, typer.Option("--speed", help="Initial linear speed, m/s.")] = 0.05,
+    speed: SpeedOpt = 0.05,
     hold: Annotated[
         float,
         typer.Option(
             "--hold",
+            parser=number_in(0, 10),
             help="Keep a key's motion going this long (s) to bridge the keyboard's repeat "
             "delay; 0 stops one velocity time-to-live after the last key event.",
         ),
@@ -44,10 +50,10 @@ def teleop(
         bool, typer.Option("--gamepad/--no-gamepad", help="Use a gamepad if one is found.")
     ] = True,
     domain_id: DomainOpt = None,
-    rate: RateOpt = DEFAULTS["rate"],
-    backend: BackendOpt = DEFAULTS["backend"],
+    rate: RateOpt = 1000.0,
+    backend: BackendOpt = "kinematic",
     robot: RobotOpt = None,
-    play_targets: TargetsOpt = False,
+    play_targets: PlayTargetsOpt = False,
 ) -> None:
     """Jog a task with the keyboard: w/s a/d r/f move, u/o i/k j/l rotate, +/- speed, q quits."""
     link = open_link(
@@ -66,4 +72,4 @@ def teleop(
 
 def main() -> None:
     """``python -m cartesio_cli.teleop``."""
-    standalone(teleop)
+    run_command(teleop)

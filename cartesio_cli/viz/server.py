@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from cartesio_cli.cli_options import DEFAULT_WEB_HOST, DEFAULT_WEB_PORT
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.repl.connection import Link
 from cartesio_cli.robot.model import RobotModel
@@ -24,7 +25,6 @@ from cartesio_cli.runtime.client import CartesianClient, LocalTransport
 from cartesio_cli.runtime.runner import RealtimeRunner
 from cartesio_cli.viz.kinematics import FrameKinematics
 from cartesio_cli.viz.markers import TaskMarker
-from cartesio_cli.viz.options import DEFAULT_HOST, DEFAULT_PORT
 from cartesio_cli.viz.panels import PosturalPanel, StatusPanel, TaskPanel
 from cartesio_cli.viz.robot_view import RobotView
 from cartesio_cli.viz.sender import Sender
@@ -97,8 +97,8 @@ def _resolve_target(target: Any, robot: RobotModel | None) -> tuple[Any, RobotMo
 
 def start_web(
     target: Any,
-    host: str = DEFAULT_HOST,
-    port: int = DEFAULT_PORT,
+    host: str = DEFAULT_WEB_HOST,
+    port: int = DEFAULT_WEB_PORT,
     robot: RobotModel | None = None,
     fancy_lighting: bool = False,
 ) -> WebHandle:
