@@ -5,6 +5,7 @@ Every face (CLI, tests, later the REPL and ROS server) builds its objects throug
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,8 +77,8 @@ class Session:
         feedback: bool = False,
     ) -> Session:
         """Load the stack and the robot, build the controller and the chosen backend."""
-        if rate <= 0:
-            raise CartesioError(f"the control rate must be positive, got {rate}")
+        if not (isinstance(rate, int | float) and math.isfinite(rate) and 0 < rate <= 1e6):
+            raise CartesioError(f"the control rate must be a number in (0, 1e6] Hz, got {rate!r}")
         problem = stack if isinstance(stack, Problem) else load_problem(stack)
         model = RobotModel((robot or RobotSource()).config(problem))
         dt = 1.0 / rate

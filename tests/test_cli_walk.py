@@ -179,6 +179,8 @@ def test_no_subcommand_ends_in_a_traceback(tmp_path: Path) -> None:
         check=True,
     )
     results = json.loads(done.stdout)
+    slowest = sorted(results, key=lambda r: -r["seconds"])[:15]
+    print("slowest cases:", *(f"{r['seconds']:.1f}s {r['argv']}" for r in slowest), sep="\n")
     defects = []
     for case, result in zip(cases, results, strict=True):
         why = _verdict(result)
