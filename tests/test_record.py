@@ -82,7 +82,16 @@ def test_the_bag_reads_with_an_empty_typestore(panda_bag: Path) -> None:
     assert task.header.frame_id == "panda_link0" and task.distal_link == "panda_hand_tcp"
     assert task.base_link == "panda_link0" and task.type == "Cartesian"
     assert task.has_pose and task.control_mode == "position" and task.task_lambda == 0.05
-    assert {t.child_frame_id for t in seen[topics.TF].transforms} == {"ci/panda_hand_tcp"}
+    # The whole link tree, as robot_state_publisher would publish it: joints move on /tf,
+    # fixed links (the hand, its tool frame) are latched once on /tf_static.
+    moving = {(t.header.frame_id, t.child_frame_id) for t in seen[topics.TF].transforms}
+    assert moving == {(f"ci/panda_link{i - 1}", f"ci/panda_link{i}") for i in range(1, 8)}
+    assert counts[topics.TF_STATIC] == 1 and counts[topics.ROBOT_DESCRIPTION] == 1
+    fixed = {t.child_frame_id for t in seen[topics.TF_STATIC].transforms}
+    assert {"ci/panda_link0", "ci/panda_hand", "ci/panda_hand_tcp"} <= fixed
+    assert ("ci/world", "ci/panda_link0") in {
+        (t.header.frame_id, t.child_frame_id) for t in seen[topics.TF_STATIC].transforms
+    }
     assert seen[topics.TRANSITIONS].target == "reach"
     meta = recording_metadata(panda_bag)
     assert meta["robot"]["repo_path"] == "robots/panda.yaml" and meta["rate"] == 1000.0
@@ -106,6 +115,17 @@ def test_the_bag_reads_with_the_mcap_library(panda_bag: Path) -> None:
             decoded.setdefault(channel.topic, message)
     command = decoded[topics.COMMANDS]
     assert command.method == "set_pose_reference" and command.tick == 100
+    # Foxglove shows the robot from /robot_description (links named like the TF frames,
+    # meshes as file:// URIs) and the TF tree.
+    schemas = {s.name for s in summary.schemas.values()}
+    assert {
+        "std_msgs/msg/String",
+        "tf2_msgs/msg/TFMessage",
+        "cartesio_msgs/msg/TaskState",
+    } <= schemas
+    urdf = decoded[topics.ROBOT_DESCRIPTION].data
+    assert urdf.startswith("<robot") and '<link name="ci/panda_link0"' in urdf
+    assert 'filename="file:///' in urdf and "package://" not in urdf
     assert command.source == "test" and command.error == ""
     assert len(decoded["/cartesian/Postural/state"].error) == 7
 

@@ -48,9 +48,9 @@ def open_threaded(session: Session, cls: type[Behaviour], path: Path) -> tuple[A
     The snapshots carry the task links' poses (the behaviour reads them with ``frame_pose``);
     the runner's timing window spans the behaviour's whole budget.
     """
-    from cartesio_cli.record.recorder import task_frames
     from cartesio_cli.runtime.client import CartesianClient, LocalTransport
     from cartesio_cli.runtime.runner import RealtimeRunner
+    from cartesio_cli.runtime.snapshot import task_frames
     from cartesio_cli.stack.loader import load_problem
 
     window = max(10_000, round(cls.budget / session.loop.dt))

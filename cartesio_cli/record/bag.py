@@ -105,6 +105,17 @@ def recover(path: str | Path) -> Recovery:
         return _recover_sqlite(files)
 
 
+def _known_hash(msgtype: str) -> str:
+    """The RIHS01 hash of a type this package knows (a connection made after the last
+    metadata.yaml was written has none there); zeros for a type it does not know."""
+    from cartesio_cli.record import msgs
+
+    try:
+        return msgs.definition(msgtype)[1]
+    except Exception:  # a foreign type: rosbags accepts a zero hash
+        return "RIHS01_" + "0" * 64
+
+
 def _recover_mcap(files: BagFiles) -> Recovery:
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
@@ -143,7 +154,7 @@ def _recover_mcap(files: BagFiles) -> Recovery:
             channel.topic,
             schema.name,
             msgdef=schema.data.decode(),
-            rihs01=digests.get(channel.topic, "") or "RIHS01_" + "0" * 64,
+            rihs01=digests.get(channel.topic, "") or _known_hash(schema.name),
         )
     messages.sort(key=lambda m: m.log_time)
     for message in messages:

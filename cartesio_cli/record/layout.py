@@ -60,8 +60,7 @@ class Layout:
     dt: float
     joints: list[JointLayout]
     tasks: list[TaskLayout]
-    frames: list[str]  # link poses in the world (for /tf)
-    base_frame: str | None  # floating base link: world -> base from q[0:7]
+    base_frame: str | None  # floating base link (its pose is q[0:7])
     objects: list[str] = field(default_factory=list)  # MuJoCo scene objects
     sim: bool = False  # measured state and contacts from MuJoCo
     width: int = 0
@@ -80,10 +79,8 @@ class Layout:
         return self.HEAD
 
     @property
-    def frames_offset(self) -> int:
-        """Start of the frame poses (7 each: position, quaternion xyzw)."""
-        end = self.tasks[-1].offset + self.tasks[-1].size if self.tasks else self._tasks_offset
-        return end
+    def _tasks_end(self) -> int:
+        return self.tasks[-1].offset + self.tasks[-1].size if self.tasks else self._tasks_offset
 
     @property
     def _tasks_offset(self) -> int:
@@ -92,7 +89,7 @@ class Layout:
     @property
     def sim_offset(self) -> int:
         """Start of the simulation block: q, v, objects (7 each), contacts."""
-        return self.frames_offset + 7 * len(self.frames)
+        return self._tasks_end
 
     @property
     def contacts_offset(self) -> int:
@@ -104,7 +101,7 @@ class Layout:
         for task in self.tasks:
             task.offset = offset
             offset += task.size
-        width = self.frames_offset + 7 * len(self.frames)
+        width = self._tasks_end
         if self.sim:
             width = self.contacts_offset + 1 + 5 * MAX_CONTACT_PAIRS
         return width
@@ -173,7 +170,6 @@ def layout_for(loop: Any, snapshot: Snapshot, sim: Any | None = None, version: i
         dt=float(loop.dt),
         joints=joints,
         tasks=tasks,
-        frames=list(snapshot.frames),
         base_frame=base,
         objects=objects,
         sim=sim is not None,
@@ -191,7 +187,6 @@ class RowEncoder:
         self.truncated_contacts = 0
         self._tasks = [(t.offset, t.rows, t.has_pose) for t in layout.tasks]
         self._names = [t.name for t in layout.tasks]
-        self._frames = list(layout.frames)
 
     def matches(self, snapshot: Snapshot) -> bool:
         """Whether the snapshot still has this layout's tasks and sizes."""
@@ -233,11 +228,6 @@ class RowEncoder:
                 row[o : o + 7] = to_xyzquat(task.reference)
                 row[o + 7 : o + 14] = to_xyzquat(task.pose)
                 row[o + 14 : o + 20] = task.velocity_reference
-        o = lay.frames_offset
-        frames = snapshot.frames
-        for name in self._frames:
-            row[o : o + 7] = to_xyzquat(frames[name])
-            o += 7
         if self.sim is not None:
             self._encode_sim(row)
 

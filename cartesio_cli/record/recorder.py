@@ -30,6 +30,7 @@ import numpy as np
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.layout import Layout, RowEncoder, StringTable, layout_for
 from cartesio_cli.record.ring import Ring
+from cartesio_cli.robot.description import viewer_urdf
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.snapshot import Snapshot, take_snapshot
 
@@ -134,6 +135,9 @@ class Recorder:
             "nice": self.nice,
             "layout": layout.to_dict(),
             "metadata": {**self.metadata, "recorder": self._settings()},
+            # The writer computes /tf from each row's q with the very same model.
+            "model": loop.robot.model.saveToString(),
+            "description": viewer_urdf(loop.robot.config.urdf),
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._proc = subprocess.Popen(
@@ -323,17 +327,6 @@ def default_bag_path(stack: str | Path | None, folder: str | Path = "bags") -> P
     return path
 
 
-def task_frames(loop: Any) -> tuple[str, ...]:
-    """Distal links of the loop's Cartesian and Gaze tasks (for ``/tf``)."""
-    frames: dict[str, None] = {}
-    for name in loop.controller.get_task_list():
-        handle = loop.controller.get_task(name)
-        getter = getattr(handle, "get_distal_link", None)
-        if getter is not None:
-            frames.setdefault(str(getter()), None)
-    return tuple(frames)
-
-
 def attach_recorder(
     session: Any,
     path: str | Path,
@@ -357,11 +350,10 @@ def attach_recorder(
     options.setdefault("realtime", runner is not None)
     recorder = Recorder(path, collect_metadata(session, stack_text), **options)
     sim = session.backend if getattr(session.backend, "name", "") == "mujoco" else None
-    frames = task_frames(loop)
+    frames: tuple[str, ...] = ()
     if runner is not None:
         if runner.running:
             raise CartesioError("attach the recorder before starting the runner")
-        runner.frames = tuple(dict.fromkeys((*runner.frames, *frames)))
         frames = runner.frames
     recorder.start(loop, frames, sim, record_first=runner is None)
     loop.command_listeners.append(recorder.on_command)

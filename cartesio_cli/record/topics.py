@@ -9,10 +9,12 @@ Per tick (every recorded row):
 * on MuJoCo: ``/sim/joint_states``, ``/sim/objects`` (``tf2_msgs/TFMessage``, world ->
   object), ``/sim/contacts`` (``cartesio_msgs/ContactForces``).
 
-Every ``tf_every`` rows (standard types for viewers, 100 Hz by default): ``/tf`` (world ->
-``ci/<link>`` for the floating base and every task's distal link) and, per pose-like task,
-``/cartesian/<task>/current_reference`` (``geometry_msgs/PoseStamped``).
-Events: ``/cartesio/commands``, ``/cartesio/behavior/transitions``.
+Every ``tf_every`` rows (standard types for viewers, 100 Hz by default): ``/tf`` (the moving
+edges of the robot's link tree, ``ci/<parent link>`` -> ``ci/<link>``, computed here from q as
+robot_state_publisher would) and, per pose-like task, ``/cartesian/<task>/current_reference``
+(``geometry_msgs/PoseStamped``). Once, at t = 0: ``/tf_static`` (the fixed edges) and
+``/robot_description`` (the URDF, as a viewer needs it). Events: ``/cartesio/commands``,
+``/cartesio/behavior/transitions``.
 """
 
 from __future__ import annotations
@@ -21,12 +23,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from cartesio_cli.record import msgs
 from cartesio_cli.record.cdr import CdrTemplate, fill, stamps
 from cartesio_cli.record.layout import Layout
+from cartesio_cli.robot.tf_tree import LinkTree
 
-TF_PREFIX = "ci/"
 COMMANDS = "/cartesio/commands"
 TRANSITIONS = "/cartesio/behavior/transitions"
 METADATA = "/cartesio/metadata"
@@ -34,6 +37,8 @@ JOINT_STATES = "/joint_states"
 STATE = "/cartesio/state"
 TIMING = "/cartesio/timing"
 TF = "/tf"
+TF_STATIC = "/tf_static"
+ROBOT_DESCRIPTION = "/robot_description"
 SIM_JOINT_STATES = "/sim/joint_states"
 SIM_OBJECTS = "/sim/objects"
 SIM_CONTACTS = "/sim/contacts"
@@ -116,15 +121,14 @@ def _time_sources(rows: np.ndarray) -> Sources:
     return stamps(rows[:, 1])
 
 
-def plans_for(layout: Layout, tf_every: int = 10) -> list[TopicPlan]:
-    """Every per-tick topic of a layout."""
+def plans_for(layout: Layout, tf_every: int = 10, tree: LinkTree | None = None) -> list[TopicPlan]:
+    """Every per-tick topic of a layout (``/tf`` from the link ``tree``, if given)."""
     plans = [_joint_states(layout, JOINT_STATES, layout.q_offset)]
     plans += [_robot_state(layout), _timing(layout)]
     for task in layout.tasks:
         plans += _task_plans(layout, task.name, tf_every)
-    tf = _tf(layout, tf_every)
-    if tf is not None:
-        plans.append(tf)
+    if tree is not None and tree.moving:
+        plans.append(_tf(layout, tree, tf_every))
     if layout.sim:
         plans.append(_joint_states(layout, SIM_JOINT_STATES, layout.sim_offset))
         if layout.objects:
@@ -301,50 +305,66 @@ def _task_plans(layout: Layout, name: str, pose_every: int) -> list[TopicPlan]:
     return plans
 
 
-def _transforms(t: CdrTemplate, children: list[str], parent: str = "world") -> None:
-    t.u32(value=len(children))
-    for i, child in enumerate(children):
+def _transforms(t: CdrTemplate, pairs: list[tuple[str, str]]) -> None:
+    t.u32(value=len(pairs))
+    for i, (parent, child) in enumerate(pairs):
         t.header(parent)
         t.string(child)
         t.transform(f"tf{i}")
 
 
-def _tf(layout: Layout, every: int) -> TopicPlan | None:
-    children: list[str] = []
-    columns: list[int] = []
-    if layout.base_frame is not None:
-        children.append(TF_PREFIX + layout.base_frame)
-        columns.append(layout.q_offset)
-    for i, frame in enumerate(layout.frames):
-        if frame == layout.base_frame:
-            continue
-        children.append(TF_PREFIX + frame)
-        columns.append(layout.frames_offset + 7 * i)
-    if not children:
-        return None
-    return _pose_list_plan(TF, children, columns, every)
+def _tf(layout: Layout, tree: LinkTree, every: int) -> TopicPlan:
+    """The moving edges of the link tree, from each row's configuration."""
+    o, nq = layout.q_offset, layout.nq
+    pairs = tree.frames(tree.moving)
+
+    def sources(rows: np.ndarray) -> Sources:
+        poses = np.stack([tree.poses(row[o : o + nq], tree.moving) for row in rows])
+        src = _time_sources(rows)
+        for i in range(len(pairs)):
+            src[f"tf{i}.position"] = poses[:, i, :3]
+            src[f"tf{i}.orientation"] = poses[:, i, 3:]
+        return src
+
+    def build(_: tuple[str, ...]) -> CdrTemplate:
+        t = CdrTemplate()
+        _transforms(t, pairs)
+        return t
+
+    return TopicPlan(TF, msgs.TF_MESSAGE, sources, build, every=every)
+
+
+def static_tf_message(tree: LinkTree, stamp: float = 0.0) -> bytes:
+    """``/tf_static``: the fixed edges of the link tree (one message, latched in viewers)."""
+    pairs = tree.frames(tree.static)
+    poses = tree.poses(pin.neutral(tree.model), tree.static)  # fixed: any q will do
+    t = CdrTemplate()
+    _transforms(t, pairs)
+    src = stamps(np.array([stamp]))
+    for i in range(len(pairs)):
+        src[f"tf{i}.position"] = poses[None, i, :3]
+        src[f"tf{i}.orientation"] = poses[None, i, 3:]
+    return bytes(fill(t, src, 1)[0])
 
 
 def _objects(layout: Layout) -> TopicPlan:
     start = layout.sim_offset + layout.nq + layout.nv
-    columns = [start + 7 * i for i in range(len(layout.objects))]
-    return _pose_list_plan(SIM_OBJECTS, list(layout.objects), columns, 1)
+    pairs = [("world", name) for name in layout.objects]
 
-
-def _pose_list_plan(topic: str, children: list[str], columns: list[int], every: int) -> TopicPlan:
     def sources(rows: np.ndarray) -> Sources:
         src = _time_sources(rows)
-        for i, c in enumerate(columns):
+        for i in range(len(pairs)):
+            c = start + 7 * i
             src[f"tf{i}.position"] = rows[:, c : c + 3]
             src[f"tf{i}.orientation"] = rows[:, c + 3 : c + 7]
         return src
 
     def build(_: tuple[str, ...]) -> CdrTemplate:
         t = CdrTemplate()
-        _transforms(t, children)
+        _transforms(t, pairs)
         return t
 
-    return TopicPlan(topic, msgs.TF_MESSAGE, sources, build, every=every)
+    return TopicPlan(SIM_OBJECTS, msgs.TF_MESSAGE, sources, build)
 
 
 def _contacts(layout: Layout) -> TopicPlan:

@@ -30,9 +30,21 @@ from cartesio_cli.record.cdr import CdrTemplate, stamps
 from cartesio_cli.record.layout import Layout
 from cartesio_cli.record.metadata_yaml import write_metadata_yaml
 from cartesio_cli.record.ring import EVENT_END, ROW, Ring
+from cartesio_cli.robot.tf_tree import LinkTree
 
 BATCH = 256
 POLL = 0.05  # seconds between looks at the ring when it is not full (batches amortise)
+
+
+def _link_tree(model_text: str | None) -> LinkTree | None:
+    """The robot's link tree from the recorder's serialized Pinocchio model (for /tf)."""
+    if not model_text:
+        return None
+    import pinocchio as pin
+
+    model = pin.Model()
+    model.loadFromString(model_text)
+    return LinkTree(model)
 
 
 class BagWriter:
@@ -61,11 +73,18 @@ class BagWriter:
         self.messages = 0
         self._last_flush = time.monotonic()
         self._event_buf = bytearray()
+        self.tree = _link_tree(config.get("model"))
         self._connect(topics.METADATA, msgs.STRING)
         self._connect(topics.COMMANDS, msgs.COMMAND)
         self._connect(topics.TRANSITIONS, msgs.BEHAVIOR_TRANSITION)
         self.set_layout(Layout.from_dict(config["layout"]))
         self._write(topics.METADATA, 0, _string_message(json.dumps(config["metadata"])))
+        if config.get("description"):
+            self._connect(topics.ROBOT_DESCRIPTION, msgs.STRING)
+            self._write(topics.ROBOT_DESCRIPTION, 0, _string_message(config["description"]))
+        if self.tree is not None and self.tree.static:
+            self._connect(topics.TF_STATIC, msgs.TF_MESSAGE)
+            self._write(topics.TF_STATIC, 0, topics.static_tf_message(self.tree))
         self.flush()
 
     # ------------------------------------------------------------------ connections
@@ -75,15 +94,15 @@ class BagWriter:
             text, digest = msgs.definition(msgtype)
             conn = self.writer.add_connection(topic, msgtype, msgdef=text, rihs01=digest)
             self.connections[topic] = conn
+            self._write_metadata_yaml()  # a recovered bag finds every topic's hash there
         return conn
 
     def set_layout(self, layout: Layout) -> None:
         """Switch to a (new) row layout: its topics get connections on first use."""
         self.layout = layout
-        self.plans = topics.plans_for(layout, self.tf_every)
+        self.plans = topics.plans_for(layout, self.tf_every, self.tree)
         for plan in self.plans:
             self._connect(plan.topic, plan.msgtype)
-        self._write_metadata_yaml()
 
     def _write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         self.writer.write(self.connections[topic], stamp_ns, data)

@@ -5,12 +5,11 @@ from __future__ import annotations
 import re
 
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.tf_tree import TF_PREFIX, WORLD_FRAME, tf_frame  # noqa: F401 - re-exported
 
 NAMESPACE = "/cartesian"
 NODE_NAME = "cartesian"  # the server node: its parameters are /cartesian/<task>.<property>
 STREAMS_NODE_NAME = "cartesian_references"  # the reference subscriptions (events executor)
-TF_PREFIX = "ci/"
-WORLD_FRAME = "world"
 
 # Global topics and services.
 SOLUTION = f"{NAMESPACE}/solution"
@@ -55,8 +54,3 @@ def check_task_name(task: str) -> None:
             "a task name must be a letter then letters, digits or '_' to be used as a ROS 2 name",
             task=task,
         )
-
-
-def tf_frame(link: str, prefix: str = TF_PREFIX) -> str:
-    """The TF frame id of a link (``ci/<link>``; ``world`` -> ``ci/world``)."""
-    return f"{prefix}{link}"

@@ -7,7 +7,7 @@ threads (ROS publishers, the recorder, the REPL, the web page) never touch live 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -110,3 +110,14 @@ def take_snapshot(
         frames={f: robot.frame_pose(f) for f in frames},
         started=started,
     )
+
+
+def task_frames(loop: Any) -> tuple[str, ...]:
+    """Distal links of the loop's Cartesian and Gaze tasks (the frames clients ask about)."""
+    frames: dict[str, None] = {}
+    for name in loop.controller.get_task_list():
+        handle = loop.controller.get_task(name)
+        getter = getattr(handle, "get_distal_link", None)
+        if getter is not None:
+            frames.setdefault(str(getter()), None)
+    return tuple(frames)
