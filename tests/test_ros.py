@@ -219,6 +219,7 @@ def test_the_api_is_generated_from_the_stack(client: RosClient) -> None:
         ("/cartesian/heartbeat", "cartesio_msgs/msg/Heartbeat"),
         ("/tf", "tf2_msgs/msg/TFMessage"),
         ("/tf_static", "tf2_msgs/msg/TFMessage"),
+        ("/robot_description", "std_msgs/msg/String"),
     ]:
         assert graph.topics.get(topic) == [kind], topic
     for service in [
@@ -265,6 +266,12 @@ def test_solution_and_tf_arrive_at_the_configured_rate_and_tf_static_is_latched(
     edges = {(t.header.frame_id, t.child_frame_id) for t in static.transforms}
     assert ("ci/world", "ci/panda_link0") in edges
     assert ("ci/panda_hand", "ci/panda_hand_tcp") in edges
+    # A viewer shows the robot from /robot_description: links named like the TF frames.
+    late = Topic(client, String, "/robot_description", latched)
+    urdf = late.wait(1)[0].data
+    late.close()
+    assert '<link name="ci/panda_link0"' in urdf and '<link name="ci/panda_hand_tcp"' in urdf
+    assert 'filename="file:///' in urdf and "package://" not in urdf
 
 
 def test_a_reference_topic_moves_the_task(client: RosClient) -> None:
@@ -514,10 +521,13 @@ def test_the_cli_lists_echoes_and_calls(client: RosClient, ros_dir: Path) -> Non
         text=True,
         timeout=60,
     )
-    listing = run("list", "--json", "--wait", "10", "--domain-id", str(DOMAIN_ID))
-    assert listing.returncode == 0, listing.stderr
-    graph = json.loads(listing.stdout)
-    assert "/cartesian" in graph["nodes"]
+    for _ in range(3):  # DDS discovery is incremental: a slow participant may come later
+        listing = run("list", "--json", "--wait", "10", "--domain-id", str(DOMAIN_ID))
+        assert listing.returncode == 0, listing.stderr
+        graph = json.loads(listing.stdout)
+        if "/cartesian" in graph["nodes"]:
+            break
+    assert "/cartesian" in graph["nodes"], graph["nodes"]
     assert graph["topics"]["/cartesian/solution"] == ["sensor_msgs/msg/JointState"]
     assert "/cartesian/Hand/reach" in graph["actions"]
     echo = run("echo", "/cartesian/Hand/current_reference", "--once", "--json")

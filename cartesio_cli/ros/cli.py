@@ -76,7 +76,7 @@ def list_graph(
     from cartesio_cli.ros.introspect import wait_for_graph
 
     with _node(domain_id, subnet) as ros:
-        graph = wait_for_graph(ros.node, settle=min(0.5, wait), timeout=wait)
+        graph = wait_for_graph(ros.node, settle=min(1.0, wait / 2), timeout=wait)
     nodes = graph.nodes
     if as_json:
         data = {

@@ -23,6 +23,7 @@ RESET = f"{NAMESPACE}/reset"
 COMMAND = f"{NAMESPACE}/command"
 TF = "/tf"
 TF_STATIC = "/tf_static"
+ROBOT_DESCRIPTION = "/robot_description"  # the URDF for viewers (RViz, Foxglove), latched
 
 # Per-task leaves: /cartesian/<task>/<leaf>.
 REFERENCE = "reference"

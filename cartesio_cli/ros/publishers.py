@@ -23,6 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
+from cartesio_cli.robot.description import viewer_urdf
 from cartesio_cli.ros import names
 from cartesio_cli.ros.bridge import LoopBridge
 from cartesio_cli.ros.conversions import (
@@ -113,6 +114,7 @@ class SnapshotPublisher:
         self.errors = create(String, names.ERRORS, 100)
         self.tf = create(TFMessage, names.TF, TF_QOS)
         self.tf_static = create(TFMessage, names.TF_STATIC, STATIC_QOS)
+        self.description = create(String, names.ROBOT_DESCRIPTION, STATIC_QOS)
         self.task_topics: dict[str, dict[str, Any]] = {}
         for task in bridge.latest.tasks.values():
             topic = lambda leaf, t=task.name: names.task_topic(t, leaf)  # noqa: E731
@@ -130,9 +132,12 @@ class SnapshotPublisher:
 
     # ------------------------------------------------------------------ thread
     def start(self) -> None:
-        """Publish /tf_static, then start the publishing thread."""
+        """Publish /tf_static and /robot_description (latched), then start publishing."""
         latest = self.bridge.latest
         self.tf_static.publish(self.tree.static_message(latest.q, stamp_now()))
+        self.description.publish(
+            String(data=viewer_urdf(self.bridge.runner.loop.robot.config.urdf))
+        )
         self._thread = threading.Thread(target=self._run, name="ros-publisher", daemon=True)
         self._thread.start()
 
