@@ -5,7 +5,8 @@ The paper's Section IV-B, as a behaviour::
     cartesio behave behaviors/pick_box.py            # MuJoCo, headless
     cartesio behave behaviors/pick_box.py --video pick_box.mp4
 
-1. ``clear_knees``: new postural reference for the front knees (away from the arms);
+1. ``clear_knees``: new postural reference for the front knees (away from the arms): the
+   front wheels roll without slipping while the legs open;
 2. ``reach_box``: both hands beside the box, then down to grasp height;
 3. ``squeeze``: the hands pushed into the box's side faces — the arm servos press, and
    friction holds the box (nothing attaches it);
@@ -63,7 +64,12 @@ class PickBox(Behaviour):
 
     box = "box"
     wheeled_stack = str(HERE.parent / "stacks" / "centauro_wheeled.yaml")
-    knees = {"knee_pitch_1": -1.9, "knee_pitch_2": 1.9}  # front knees bent further
+    # Front knees opened by ~0.35 rad. (Bent further instead, they leave the rear hips so
+    # little range in the crouch that the wheeled turn drives hip_pitch_3 into its limit.)
+    knees = {"knee_pitch_1": -1.2, "knee_pitch_2": 1.2}
+    knee_time = 3.0  # s for the knee change (the front wheels roll meanwhile)
+    front_wheel_holds = ("Wheel1", "Wheel2")  # 6-D holds released while the knees move
+    min_knee_change = 0.2  # rad each front knee must move (acceptance)
     reach = 0.95  # m, farthest box centre from the pelvis (horizontal) the arms can grasp
     clearance = 0.05  # m between the balls and the box faces while approaching
     forearm = (-0.5, 0.3, 1.0)  # forearm direction (x back, y outwards, z up) at the grasp
@@ -73,7 +79,7 @@ class PickBox(Behaviour):
     turn = 90.0  # deg of waist yaw
     turn_time = 10.0  # s
     min_lift = 0.15  # m the box bottom must rise (acceptance)
-    max_side_slip = 0.01  # m of lateral wheel slip per wheel during the turn (stated bound)
+    max_side_slip = 0.01  # m a wheel may slip on the floor in the knee change and the turn
 
     clear_knees = State(initial=True)
     reach_box = State()
@@ -127,12 +133,50 @@ class PickBox(Behaviour):
             targets[task] = pin.SE3(reference.rotation, reference.translation + delta)
         reach_poses(robot, targets, duration, tolerance=0.03, timeout=2.0)
 
+    def _fold_front_legs(self, robot: Robot) -> None:
+        """The front knees to their new posture: the front wheels roll meanwhile and are held
+        again afterwards (re-activating a task holds where the robot is)."""
+        for wheel in self.front_wheel_holds:
+            robot.task(wheel).set_active(False)
+        set_posture(robot, "Postural", self.knees, settle=self.knee_time)
+        for wheel in self.front_wheel_holds:
+            robot.task(wheel).set_active(True)
+
     # ------------------------------------------------------------------ states
     def do_clear_knees(self, robot: Robot) -> None:
-        # The wheels are held 6-D: the knees move only as far as that and the hand, pelvis
-        # and CoM tasks allow (with this stack: hardly; MuJoCo's model has no self-collision).
-        moved = set_posture(robot, "Postural", self.knees, settle=1.5)
-        self.metrics["front knee posture change (rad)"] = round(max(map(abs, moved.values())), 3)
+        # The front wheels roll (without slipping) as the front legs open; the pelvis rises
+        # a little, so the rear knees move too. Judged on the simulated joints and wheels.
+        sim = robot.simulation
+        if sim is None:
+            self._fold_front_legs(robot)
+            return
+        before = sim.joint_positions()
+        meter = WheelSlipMeter(sim, WHEELS, WHEEL_JOINTS, WHEEL_RADIUS)
+        grounded = [True]
+
+        def watch() -> None:
+            meter.sample()
+            grounded[0] &= sim.contact_bodies() >= set(WHEELS)
+
+        stop = robot.every_tick(watch)
+        try:
+            self._fold_front_legs(robot)
+        finally:
+            stop()
+        after = sim.joint_positions()
+        moved = min(abs(after[knee] - before[knee]) for knee in self.knees)
+        slip = max(s.lateral_distance + s.longitudinal_distance for s in meter.stats.values())
+        self.metrics["front knee change (rad)"] = round(moved, 3)
+        self.metrics["wheel slip in knee change (m)"] = round(slip, 4)
+        if moved < self.min_knee_change:
+            raise BehaviourError(
+                f"the front knees moved only {moved:.2f} rad (needed {self.min_knee_change:g})"
+            )
+        if not grounded[0] or slip > self.max_side_slip:
+            raise BehaviourError(
+                f"a wheel {'left the ground' if not grounded[0] else 'slid'} while the knees"
+                f" moved (slip {slip * 100:.1f} cm, bound {self.max_side_slip * 100:.0f} cm)"
+            )
 
     def do_reach_box(self, robot: Robot) -> None:
         box = robot.object_pose(self.box).translation

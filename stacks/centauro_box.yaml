@@ -1,16 +1,19 @@
 # CENTAURO picking a box from the ground (the paper's Section IV-B), IK controller stack.
-#   level 0: the four wheel contact frames held in the world (6-D each)
+#   constraints: the front wheels roll without slipping (their spin joints are IK variables)
+#   level 0: the four wheel contact frames held in the world (6-D each); the front wheels
+#            kept upright and facing forward. The behaviour's first step switches the front
+#            wheels' 6-D holds off: they roll as the front knees move, then hold again.
 #   level 1: both hands (6-D, orientation weighted low), pelvis orientation, CoM xy
 #   level 2: posture
 # with joint position and velocity limits as bounds. The box lies on the ground in front.
 robot: ../robots/centauro.yaml
 
 stack:
-  - [Wheel1, Wheel2, Wheel3, Wheel4]
+  - [Wheel1, Wheel2, Wheel3, Wheel4, Upright1, Upright2]
   - [LeftArm, RightArm, Pelvis, ComXY]
   - [Postural]
 
-constraints: [JointLimits, VelocityLimits]
+constraints: [Rolling1, Rolling2, JointLimits, VelocityLimits]
 
 solver_options:
   regularization: 1.0e-6
@@ -24,6 +27,9 @@ Wheel1: {<<: *wheel, distal_link: contact_1}
 Wheel2: {<<: *wheel, distal_link: contact_2}
 Wheel3: {<<: *wheel, distal_link: contact_3}
 Wheel4: {<<: *wheel, distal_link: contact_4}
+# Roll and yaw (world axes) of the front wheels: upright, facing forward, free to roll.
+Upright1: {type: Cartesian, distal_link: wheel_1, indices: [3, 5], lambda: 0.1}
+Upright2: {type: Cartesian, distal_link: wheel_2, indices: [3, 5], lambda: 0.1}
 
 LeftArm:
   type: Cartesian
@@ -50,9 +56,19 @@ ComXY:
   lambda: 0.05
   weight: 0.1
 
+Rolling1: &rolling
+  type: WheelRolling
+  wheel_name: wheel_1
+  wheel_radius: 0.124
+  include_z_axis: true    # the contact point neither slides nor leaves the ground
+Rolling2: {<<: *rolling, wheel_name: wheel_2}
+
 Postural:
   type: Postural
   lambda: 0.02
+  # The front wheels' spin follows their rolling; the front knees' references count most.
+  disabled_joints: [j_wheel_1, j_wheel_2]
+  weight: {knee_pitch_1: 10.0, knee_pitch_2: 10.0}
 
 JointLimits:
   type: JointLimits

@@ -47,6 +47,10 @@ def test_pick_box_turn_and_put_down_in_mujoco() -> None:
         "release",
     ]
     assert robot.controller_name == "wheeled"
+    # the paper's first step, measured on the simulated joints: each front knee moves, the
+    # front wheels roll to let it, no wheel slips on the floor or leaves it
+    assert metrics["front knee change (rad)"] >= 0.2
+    assert metrics["wheel slip in knee change (m)"] < 0.01
     # held by friction only (the box is a free body; nothing welds it), high enough
     assert metrics["squeeze force (N)"] > 20.0
     assert metrics["lift (m)"] >= 0.15

@@ -466,8 +466,9 @@ class MujocoBackend:
     def joint_positions(self) -> Mapping[str, float]:
         """Measured position of every MuJoCo 1-dof joint by name (locked joints included)."""
         m = self.model
+        one_dof = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
         return {
             m.joint(j).name: float(self.data.qpos[m.jnt_qposadr[j]])
             for j in range(m.njnt)
-            if m.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+            if int(m.jnt_type[j]) in one_dof
         }
