@@ -15,7 +15,7 @@ from cartesio_cli.session import Session
 
 ROOT = Path(__file__).resolve().parents[1]
 #: demo -> seconds recorded (each bag stays under 5 MB)
-GOLDENS = {"centauro": 2.5, "g1": 3.0, "panda": 3.0}
+GOLDENS = {"centauro": 2.3, "g1": 3.0, "panda": 3.0}
 
 
 def regenerate(name: str) -> Path:

@@ -53,6 +53,12 @@ def test_golden_recording_replays_within_tolerance(name: str, tmp_path: Path) ->
     assert sum(p.stat().st_size for p in golden.iterdir()) < 5_000_000
     meta = recording_metadata(golden)
     assert meta["stack"]["repo_path"] == f"stacks/{name}.yaml" and meta["backend"] == "kinematic"
+    # The goldens record today's shipped files (a replay would use the recorded texts).
+    for entry in (meta["stack"], meta["robot"]):
+        assert entry["text"] == (ROOT / entry["repo_path"]).read_text(), (
+            f"{entry['repo_path']} changed since recordings/{name} was made: "
+            f"run recordings/regenerate.py {name}"
+        )
     result = replay(golden, tmp_path / name)
     report = diff_bags(golden, result.path)  # the per-quantity tolerances of `cartesio diff`
     assert report.ok, f"{name}: replay differs from the golden recording: {_failures(report)}"

@@ -120,13 +120,14 @@ def session_from_metadata(
     stack: Path | None = None,
     backend: str | None = None,
     workdir: Path | None = None,
+    robot: RobotSource | None = None,
 ) -> Session:
-    """A fresh session built like the recorded one."""
+    """A fresh session built like the recorded one (``robot``: its :func:`robot_source`)."""
     with tempfile.TemporaryDirectory() as tmp:
         problem = stack_problem(meta, stack, workdir or Path(tmp))
         session = Session.build(
             problem,
-            robot_source(meta),
+            robot or robot_source(meta),
             rate=float(meta["rate"]),
             backend=backend or str(meta.get("backend", "kinematic")),
             feedback=bool(meta.get("feedback", False)),
@@ -187,10 +188,13 @@ def replay(
     bag, out = Path(bag), Path(out)
     meta = recording_metadata(bag)
     run = recorded_run(bag)
-    session = session_from_metadata(meta, stack, backend)
+    robot = robot_source(meta)
+    session = session_from_metadata(meta, stack, backend, robot=robot)
     loop = session.loop
     settings = meta.get("recorder", {})
     replay_meta = collect_metadata(session)
+    if isinstance(robot, _TextRobotSource):  # built from the recorded text, not today's file
+        replay_meta["robot"].update(text=robot.text, sha256=meta["robot"].get("sha256"))
     replay_meta["replay_of"] = {
         "path": str(bag.resolve()),
         "created": meta.get("created"),

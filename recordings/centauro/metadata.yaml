@@ -4,24 +4,24 @@ rosbag2_bagfile_information:
   custom_data:
     cartesio.backend: kinematic
     cartesio.controller: ik
-    cartesio.git: 4435200b05c656df8d98922b07cd3e977a60047c
+    cartesio.git: c64c740fd4adf70bcd830a2a6e0376d6e86f24cf
     cartesio.rate: '1000'
     cartesio.robot: robots/centauro.yaml
     cartesio.stack: stacks/centauro.yaml
     cartesio.state: closed
-    cartesio.stats: '{"rows": 2501, "events": 6, "messages": 32272, "dropped": 0,
-      "ring_records": 2507}'
+    cartesio.stats: '{"rows": 2301, "events": 6, "messages": 29694, "dropped": 0,
+      "ring_records": 2307}'
     cartesio.version: 0.1.0
   duration:
-    nanoseconds: 2500000000
+    nanoseconds: 2300000000
   files:
   - duration:
-      nanoseconds: 2500000000
-    message_count: 32272
+      nanoseconds: 2300000000
+    message_count: 29694
     path: centauro.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 32272
+  message_count: 29694
   relative_file_paths:
   - centauro.mcap
   ros_distro: rosbags
@@ -53,7 +53,7 @@ rosbag2_bagfile_information:
       type: cartesio_msgs/msg/BehaviorTransition
       type_description_hash: 
         RIHS01_3fc5dafe0df49ae356a7238704c032b732f203ebe5d49b2b1dca909dd09021ef
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
@@ -61,7 +61,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesio/state
       offered_qos_profiles: []
@@ -69,7 +69,7 @@ rosbag2_bagfile_information:
       type: cartesio_msgs/msg/RobotState
       type_description_hash: 
         RIHS01_0a42968e138459bd6a23665618528339efa1330319f1c7b09dc3db21a6e3ca4c
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesio/timing
       offered_qos_profiles: []
@@ -77,15 +77,15 @@ rosbag2_bagfile_information:
       type: cartesio_msgs/msg/LoopTiming
       type_description_hash: 
         RIHS01_35ea6c3f5d94f1989b30341f6dc2c9cf4d1dd52c4fb95e28cccf269445ca5752
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/Wheel1/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/Wheel1/current_reference
       offered_qos_profiles: []
@@ -93,15 +93,15 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/Wheel2/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/Wheel2/current_reference
       offered_qos_profiles: []
@@ -109,15 +109,15 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/Wheel3/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/Wheel3/current_reference
       offered_qos_profiles: []
@@ -125,15 +125,15 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/Wheel4/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/Wheel4/current_reference
       offered_qos_profiles: []
@@ -141,15 +141,15 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/LeftArm/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/LeftArm/current_reference
       offered_qos_profiles: []
@@ -157,15 +157,15 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/RightArm/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/RightArm/current_reference
       offered_qos_profiles: []
@@ -173,15 +173,15 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/PelvisOrientation/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/PelvisOrientation/current_reference
       offered_qos_profiles: []
@@ -189,15 +189,15 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/ComXY/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /cartesian/ComXY/current_reference
       offered_qos_profiles: []
@@ -205,17 +205,33 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 2501
+  - message_count: 2301
     topic_metadata:
       name: /cartesian/Postural/state
       offered_qos_profiles: []
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
-  - message_count: 251
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+  - message_count: 231
     topic_metadata:
       name: /tf
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 1
+    topic_metadata:
+      name: /robot_description
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 1
+    topic_metadata:
+      name: /tf_static
       offered_qos_profiles: []
       serialization_format: cdr
       type: tf2_msgs/msg/TFMessage

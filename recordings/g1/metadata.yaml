@@ -4,12 +4,12 @@ rosbag2_bagfile_information:
   custom_data:
     cartesio.backend: kinematic
     cartesio.controller: ik
-    cartesio.git: 4e0a53bb6bbe677b95a06289f1df650a6cc85a0e
+    cartesio.git: c64c740fd4adf70bcd830a2a6e0376d6e86f24cf
     cartesio.rate: '1000'
     cartesio.robot: robots/g1.yaml
     cartesio.stack: stacks/g1.yaml
     cartesio.state: closed
-    cartesio.stats: '{"rows": 3001, "events": 6, "messages": 32118, "dropped": 0,
+    cartesio.stats: '{"rows": 3001, "events": 6, "messages": 32120, "dropped": 0,
       "ring_records": 3007}'
     cartesio.version: 0.1.0
   duration:
@@ -17,11 +17,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 3000000000
-    message_count: 32118
+    message_count: 32120
     path: g1.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 32118
+  message_count: 32120
   relative_file_paths:
   - g1.mcap
   ros_distro: rosbags
@@ -84,7 +84,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /cartesian/LeftFoot/current_reference
@@ -100,7 +100,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /cartesian/RightFoot/current_reference
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /cartesian/Com/current_reference
@@ -132,7 +132,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /cartesian/LeftHand/current_reference
@@ -148,7 +148,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /cartesian/RightHand/current_reference
@@ -164,7 +164,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /cartesian/TorsoOrientation/current_reference
@@ -180,10 +180,26 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /tf
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 1
+    topic_metadata:
+      name: /robot_description
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 1
+    topic_metadata:
+      name: /tf_static
       offered_qos_profiles: []
       serialization_format: cdr
       type: tf2_msgs/msg/TFMessage

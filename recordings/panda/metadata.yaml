@@ -4,12 +4,12 @@ rosbag2_bagfile_information:
   custom_data:
     cartesio.backend: kinematic
     cartesio.controller: ik
-    cartesio.git: 4435200b05c656df8d98922b07cd3e977a60047c
+    cartesio.git: c64c740fd4adf70bcd830a2a6e0376d6e86f24cf
     cartesio.rate: '1000'
     cartesio.robot: robots/panda.yaml
     cartesio.stack: stacks/panda.yaml
     cartesio.state: closed
-    cartesio.stats: '{"rows": 3001, "events": 7, "messages": 15608, "dropped": 0,
+    cartesio.stats: '{"rows": 3001, "events": 7, "messages": 15610, "dropped": 0,
       "ring_records": 3008}'
     cartesio.version: 0.1.0
   duration:
@@ -17,11 +17,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 3000000000
-    message_count: 15608
+    message_count: 15610
     path: panda.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 15608
+  message_count: 15610
   relative_file_paths:
   - panda.mcap
   ros_distro: rosbags
@@ -84,7 +84,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /cartesian/EndEffector/current_reference
@@ -100,10 +100,26 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_92a7cc6c5e4c1740ab537f12b86ffd6eb84730c46f8e246f39f90a2232ffd425
+        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
   - message_count: 301
     topic_metadata:
       name: /tf
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 1
+    topic_metadata:
+      name: /robot_description
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: std_msgs/msg/String
+      type_description_hash: 
+        RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
+  - message_count: 1
+    topic_metadata:
+      name: /tf_static
       offered_qos_profiles: []
       serialization_format: cdr
       type: tf2_msgs/msg/TFMessage
