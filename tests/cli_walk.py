@@ -51,9 +51,7 @@ def start_case(argv: list[str]) -> tuple[int, Any, Any]:
     return pid, out, err
 
 
-def finish_case(
-    argv: list[str], pid: int, out: Any, err: Any, rc: int | None, took: float
-) -> dict[str, Any]:
+def finish_case(argv: list[str], out: Any, err: Any, rc: int | None, took: float) -> dict[str, Any]:
     """The result of a finished (or killed: ``rc`` None) child."""
     out.seek(0)
     err.seek(0)

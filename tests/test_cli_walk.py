@@ -176,8 +176,8 @@ def test_no_subcommand_ends_in_a_traceback(tmp_path: Path) -> None:
         env=env,
         cwd=tmp_path,
         timeout=900,
-        check=True,
     )
+    assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads(done.stdout)
     slowest = sorted(results, key=lambda r: -r["seconds"])[:15]
     print("slowest cases:", *(f"{r['seconds']:.1f}s {r['argv']}" for r in slowest), sep="\n")

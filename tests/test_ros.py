@@ -378,7 +378,8 @@ def test_set_base_link_reexpresses_the_task_without_moving(client: RosClient) ->
     assert call_service(client, SetBaseLink, "/cartesian/Hand/set_base_link", request).success
     current = Topic(client, PoseStamped, "/cartesian/Hand/current_reference")
     assert wait_for(lambda: current.wait(1)[-1].header.frame_id == "ci/panda_link0")
-    assert hand.get_base_link() == "panda_link0"
+    # the client reads /cartesian/state, published on its own (staggered) ticks
+    assert wait_for(lambda: hand.get_base_link() == "panda_link0"), hand.get_base_link()
     bad = SetBaseLink.Request(base_link="panda_link99")
     answer = call_service(client, SetBaseLink, "/cartesian/Hand/set_base_link", bad)
     assert not answer.success and "unknown base link 'panda_link99'" in answer.message
