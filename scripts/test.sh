@@ -8,4 +8,4 @@ export MUJOCO_GL="${MUJOCO_GL:-osmesa}"
 .venv/bin/ruff check cartesio_cli tests bench
 .venv/bin/ruff format --check cartesio_cli tests bench
 .venv/bin/mypy cartesio_cli
-.venv/bin/python -m pytest -q "$@"
+.venv/bin/python -m pytest -q -rs "$@"   # -rs: say why a test was skipped
