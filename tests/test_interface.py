@@ -216,13 +216,30 @@ def test_com_and_postural_handles() -> None:
 BAD_CALLS = [
     (lambda h: h.set_pose_reference(pin.SE3(np.eye(3), np.array([np.nan, 0, 0]))), "not finite"),
     (lambda h: h.set_pose_reference(pin.SE3(2 * np.eye(3), np.zeros(3))), "not a rotation"),
-    (lambda h: h.set_velocity_limits(-1.0, 1.0), "positive number, got -1.0"),
+    (lambda h: h.set_velocity_limits(-1.0, 1.0), "must be a finite number in [0.0001, 10], got -1"),
+    (lambda h: h.set_velocity_limits(1e-300, 1.0), "linear velocity limit must be"),
+    (lambda h: h.set_jerk_limits(1.0, 1e300), "angular jerk limit must be"),
+    (lambda h: h.set_lambda(1e300), "lambda must be a finite number in [0, 1]"),
+    (lambda h: h.set_lambda(True), "lambda must be"),
+    (lambda h: h.set_control_mode("position\x00x"), "control mode must be one of"),
+    (lambda h: h.set_weight([1.0] * 1_000_000), "weight (a number or 6 numbers"),
+    (
+        lambda h: h.set_pose_reference(pin.SE3(np.eye(3), np.array([1e4, 0.0, 0.0]))),
+        "out of range",
+    ),
+    (
+        lambda h: h.set_pose_reference(pin.SE3(np.eye(3), np.array([100.0, 0.0, 0.0]))),
+        "beyond the",
+    ),
     (
         lambda h: h.set_waypoints([(1.0, h.get_current_pose()), (0.5, h.get_current_pose())]),
         "increasing",
     ),
     (lambda h: h.set_base_link("torso_3"), "unknown base link 'torso_3'"),
-    (lambda h: h.set_control_mode("fast"), "unknown control mode 'fast'"),
+    (
+        lambda h: h.set_control_mode("fast"),
+        "control mode must be one of position, velocity, disabled, got 'fast'",
+    ),
     (lambda h: h.set_lambda(float("nan")), "lambda must be"),
 ]
 

@@ -121,7 +121,9 @@ def test_terminal_session_moves_a_task_changes_its_base_link_and_reads_back_pose
 
 def test_terminal_errors_are_one_line_and_the_session_goes_on(repl: Repl) -> None:
     cases = {
-        "EndEffector.goto(x=float('nan'))": r"error: task 'EndEffector': position is not finite",
+        "EndEffector.goto(x=float('nan'))": (
+            r"error: task 'EndEffector', key 'pose': pose position\[0\] must be a finite number"
+        ),
         "EndEffector.base_link = 'panda_lnk3'": r"error: task 'EndEffector': unknown base link",
         "EndEffector.bse_link = 'x'": r"AttributeError: EndEffector has no setting 'bse_link'",
         "undefined_thing": r"NameError: name 'undefined_thing' is not defined",
@@ -207,7 +209,10 @@ def test_postural_helpers_and_waypoints(names: dict[str, Any]) -> None:
 
 def test_console_errors_print_one_line(names: dict[str, Any]) -> None:
     out = _push(names, "EndEffector.mode = 'fast'")
-    assert out.startswith("error: task 'EndEffector': unknown control mode 'fast'"), out
+    assert out.startswith(
+        "error: task 'EndEffector', key 'mode': control mode must be one of position, velocity, "
+        "disabled, got 'fast'"
+    ), out
     assert out.count("\n") == 1
     assert _push(names, "tb()").count("Traceback") == 1
     assert one_line(KeyboardInterrupt()) == "interrupted"

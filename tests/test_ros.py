@@ -408,7 +408,7 @@ def test_task_properties_are_ros_parameters(client: RosClient) -> None:
     assert set_parameter("Hand.weight", [2.0]).successful
     assert wait_for(lambda: np.allclose(hand.get_weight(), 2.0))
     refused = set_parameter("Hand.control_mode", "sideways")
-    assert not refused.successful and "unknown control mode 'sideways'" in refused.reason
+    assert not refused.successful and "got 'sideways'" in refused.reason
     assert not set_parameter("Hand.lambda", -1.0).successful
     # changed another way: the parameter follows
     hand.set_lambda(0.1)
@@ -536,7 +536,7 @@ def test_the_cli_lists_echoes_and_calls(client: RosClient, ros_dir: Path) -> Non
     assert json.loads(echo.stdout.splitlines()[0])["header"]["frame_id"] == "ci/world"
     called = run("call", "/cartesian/Hand/set_control_mode", "{ctrl_mode: flying}", "--json")
     assert called.returncode == 1, called.stderr
-    assert "unknown control mode 'flying'" in json.loads(called.stdout)["message"]
+    assert "control mode must be one of" in json.loads(called.stdout)["message"]
 
 
 def test_a_reach_goal_can_be_canceled(client: RosClient) -> None:

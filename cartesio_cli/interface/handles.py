@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.interface.trajectory import MotionLimits, OnlinePoseFilter, WaypointTrajectory
 from cartesio_cli.tasks.base import Task
@@ -46,15 +47,35 @@ class TaskState(StrEnum):
 
 
 DEFAULT_VELOCITY_TTL = 0.1
+CONTROL_MODES = tuple(m.value for m in ControlMode)
+#: lambda is the fraction of the error corrected in one control period: above 1 overshoots.
+LAMBDA_MAX = 1.0
+MAX_WEIGHT = 1e6
+#: Physical ranges of the reference limits, (linear, angular): m/s, m/s², m/s³; rad/s...
+LIMIT_RANGES = {
+    "velocity": ((1e-4, 10.0), (1e-4, 50.0)),
+    "acceleration": ((1e-3, 1e3), (1e-3, 1e4)),
+    "jerk": ((1e-2, 1e5), (1e-2, 1e6)),
+}
 
 
 def _finite(name: str, value: Any, shape: tuple[int, ...], task: str) -> np.ndarray:
+    """``value`` as an array of ``shape`` whose numbers are finite and within the bounds of
+    :mod:`cartesio_cli.validation` (a coordinate 1 km away is a mistake)."""
     try:
         array = np.asarray(value, dtype=float).reshape(shape)
-    except (TypeError, ValueError):
-        raise CartesioError(f"{name} must have shape {shape}, got {value!r}", task=task) from None
+    except (TypeError, ValueError, OverflowError):
+        raise CartesioError(
+            f"{name} must have shape {shape}, got {rules.quote(value)}", task=task
+        ) from None
     if not np.all(np.isfinite(array)):
-        raise CartesioError(f"{name} is not finite: {array.tolist()}", task=task)
+        raise CartesioError(f"{name} is not finite: {rules.quote(array.tolist())}", task=task)
+    if np.abs(array).max(initial=0.0) > rules.MAX_COORDINATE:
+        raise CartesioError(
+            f"{name} is out of range (|x| <= {rules.MAX_COORDINATE:g}): "
+            f"{rules.quote(array.tolist())}",
+            task=task,
+        )
     return array
 
 
@@ -97,8 +118,7 @@ class TaskHandle:
     # ------------------------------------------------------------------ properties
     def set_active(self, active: bool) -> None:
         """Include the task in the problem (``True``) or leave it out."""
-        if not isinstance(active, bool | np.bool_):
-            raise self._error(f"active must be true or false, got {active!r}")
+        active = rules.boolean(active, "active", task=self.name)
         if active and not self.task.active:
             self.reset()  # re-enabled: hold where the robot is now, no jump
         self.task.active = bool(active)
@@ -108,10 +128,8 @@ class TaskHandle:
         return self.task.active
 
     def set_lambda(self, value: float) -> None:
-        """Fraction of the error corrected per control period (>= 0)."""
-        if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-            raise self._error(f"lambda must be a finite number >= 0, got {value!r}")
-        self.task.lambda_ = float(value)
+        """Fraction of the error corrected per control period, in [0, 1]."""
+        self.task.lambda_ = rules.number(value, "lambda", 0.0, LAMBDA_MAX, task=self.name)
 
     def get_lambda(self) -> float:
         """The task's gain."""
@@ -120,14 +138,13 @@ class TaskHandle:
     def set_weight(self, weight: float | Sequence[float]) -> None:
         """Scalar or per-row weight (soft priority inside the level), >= 0."""
         rows = len(self.task.rows)
-        w = (
-            np.broadcast_to(np.asarray(weight, dtype=float), (rows,))
-            if np.ndim(weight) == 0
-            else (np.asarray(weight, dtype=float))
-        )
-        if w.shape != (rows,) or not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise self._error(f"weight must be >= 0, a number or {rows} numbers, got {weight!r}")
-        self.task.weights = w.copy()
+        what = f"weight (a number or {rows} numbers in [0, {MAX_WEIGHT:g}])"
+        if isinstance(weight, list | tuple | np.ndarray):
+            values = rules.sequence(weight, what, rows, rows, task=self.name)
+        else:
+            values = [weight] * rows
+        w = np.array([rules.number(x, what, 0.0, MAX_WEIGHT, task=self.name) for x in values])
+        self.task.weights = w
 
     def get_weight(self) -> np.ndarray:
         """Per-row weights."""
@@ -205,6 +222,7 @@ class ReferenceHandle(TaskHandle):
         """Go to ``pose`` (in the base link) through the jerk-limited online filter."""
         pose = _checked_pose(pose, self.name)
         self._require_mode(ControlMode.POSITION, "pose references")
+        self._check_reach(pose, "the reference")
         if (
             self._trajectory is None
             and self._target is not None
@@ -229,6 +247,10 @@ class ReferenceHandle(TaskHandle):
         self._require_mode(ControlMode.POSITION, "waypoints")
         if not waypoints:
             raise self._error("set_waypoints needs at least one (time, pose)")
+        if len(waypoints) > rules.MAX_ITEMS:
+            raise self._error(
+                f"at most {rules.MAX_ITEMS} waypoints per command, got {len(waypoints)}"
+            )
         start = self._filter.pose()
         now = self._ci.time
         timed: list[tuple[float, pin.SE3]] = []
@@ -240,9 +262,11 @@ class ReferenceHandle(TaskHandle):
             pose = _checked_pose(pose, self.name, f"waypoint {i}")
             if incremental:
                 pose = pin.SE3(pose.rotation @ start.rotation, start.translation + pose.translation)
-            if isinstance(t, bool) or not (isinstance(t, int | float) and math.isfinite(t)):
-                raise self._error(f"waypoint {i} has a non-finite time {t!r}")
-            timed.append((float(t), pose))  # relative to `now`, the trajectory start
+            t = rules.number(
+                t, f"waypoint {i} time", 0.0, rules.MAX_WAYPOINT_TIME, low_open=True, task=self.name
+            )
+            self._check_reach(pose, f"waypoint {i}")
+            timed.append((t, pose))  # relative to `now`, the trajectory start
         try:
             trajectory = WaypointTrajectory(timed, start, now, self.limits)
         except ValueError as exc:
@@ -263,7 +287,12 @@ class ReferenceHandle(TaskHandle):
         reference then brakes to rest within the acceleration limits): a dead client stops.
         """
         command = _finite("twist", twist, (6,), self.name)
+        if np.abs(command).max() > rules.MAX_TWIST:
+            bound = f"|x| <= {rules.MAX_TWIST:g}"
+            raise self._error(f"twist is out of range ({bound}): {rules.quote(command.tolist())}")
         self._require_mode(ControlMode.VELOCITY, "velocity references")
+        if frame is not None:
+            rules.name(frame, "frame", task=self.name)
         if frame is not None and not self._ci.robot.has_frame(frame):
             raise self._error(
                 f"unknown frame '{frame}'",
@@ -302,13 +331,7 @@ class ReferenceHandle(TaskHandle):
     # ------------------------------------------------------------------ settings
     def set_control_mode(self, mode: str | ControlMode) -> None:
         """``position``, ``velocity`` or ``disabled``; switching holds the current pose."""
-        try:
-            new = ControlMode(mode)
-        except ValueError:
-            names = [m.value for m in ControlMode]
-            raise self._error(
-                f"unknown control mode '{mode}'", suggestions=close_matches(str(mode), names)
-            ) from None
+        new = ControlMode(rules.choice(mode, "control mode", CONTROL_MODES, task=self.name))
         if new == self.mode:
             return
         if new == ControlMode.DISABLED:
@@ -348,11 +371,9 @@ class ReferenceHandle(TaskHandle):
         return self._filter.limits
 
     def _set_limits(self, what: str, linear: float, angular: float) -> None:
-        for label, value in (("linear", linear), ("angular", angular)):
-            if isinstance(value, bool) or not (
-                isinstance(value, int | float) and math.isfinite(value) and value > 0
-            ):
-                raise self._error(f"{label} {what} limit must be a positive number, got {value!r}")
+        (lo_lin, hi_lin), (lo_ang, hi_ang) = LIMIT_RANGES[what]
+        linear = rules.number(linear, f"linear {what} limit", lo_lin, hi_lin, task=self.name)
+        angular = rules.number(angular, f"angular {what} limit", lo_ang, hi_ang, task=self.name)
         limits = self._filter.limits
         setattr(limits, f"max_linear_{what}", float(linear))
         setattr(limits, f"max_angular_{what}", float(angular))
@@ -367,6 +388,16 @@ class ReferenceHandle(TaskHandle):
             state=self.get_task_state().value,
         )
         return props
+
+    def _check_reach(self, pose: pin.SE3, what: str) -> None:
+        """Refuse a target farther from the task's current pose than the robot could go."""
+        radius = self._ci.robot.reference_radius
+        distance = float(np.linalg.norm(pose.translation - self.get_current_pose().translation))
+        if distance > radius:
+            raise self._error(
+                f"{what} is {distance:.3g} m from where the task is: beyond the "
+                f"{radius:.3g} m any reference of this robot may ask for (10 robot sizes)"
+            )
 
     def _require_mode(self, mode: ControlMode, what: str) -> None:
         if self.mode != mode:
@@ -457,7 +488,8 @@ class CartesianHandle(ReferenceHandle):
         """
         if not isinstance(self.ctask, CartesianTask):
             raise self._error("only Cartesian tasks can change base link")
-        if not isinstance(base_link, str) or not self._ci.robot.has_frame(base_link):
+        rules.name(base_link, "base link", task=self.name)
+        if not self._ci.robot.has_frame(base_link):
             raise self._error(
                 f"unknown base link '{base_link}'",
                 suggestions=close_matches(str(base_link), self._ci.robot.frame_names),
@@ -530,14 +562,14 @@ class PosturalHandle(TaskHandle):
         robot = self._ci.robot
         model = robot.model
         updates: list[tuple[int, float]] = []
-        for joint, value in posture.items():
+        for joint, value in rules.mapping(posture, "posture", task=self.name).items():
+            rules.name(joint, "a joint name", task=self.name)
             if joint not in robot.joint_names:
                 raise self._error(
                     f"unknown joint '{joint}'",
                     suggestions=close_matches(str(joint), robot.joint_names),
                 )
-            if not (isinstance(value, int | float) and math.isfinite(value)):
-                raise self._error(f"joint '{joint}': position must be finite, got {value!r}")
+            value = rules.number(value, f"joint '{joint}' position", task=self.name)
             iv = robot.dof_index(joint)
             lo, hi = robot.q_lower[iv], robot.q_upper[iv]
             if not lo <= value <= hi:

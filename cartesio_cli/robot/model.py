@@ -18,6 +18,10 @@ FLOATING_BASE_ALIASES = tuple(f"reference@v{i}" for i in range(6))
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
+#: A reference may be at most this many robot sizes from the task's current pose.
+REFERENCE_RADIUS_FACTOR = 10.0
+
+
 def _skew(p: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
 
@@ -59,6 +63,16 @@ class RobotModel:
         self.v = np.zeros(self.nv)
         self._com_valid = False
         self.update(self.q)
+        self.size = self._size()
+        #: Farthest a task may be sent from where it is in one reference (m): beyond, the
+        #: reference is a mistake (a mm/m mix-up), not a target.
+        self.reference_radius = REFERENCE_RADIUS_FACTOR * self.size
+
+    def _size(self) -> float:
+        """The robot's extent at home: the largest distance between two of its links (m)."""
+        points = np.array([self.data.oMf[i].translation for i in range(self.model.nframes)])
+        extent = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+        return max(extent, 0.1)
 
     # ------------------------------------------------------------------ construction
     def _home_configuration(self, model: pin.Model) -> np.ndarray:

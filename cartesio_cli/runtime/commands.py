@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import queue
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -20,34 +21,105 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
-from cartesio_cli.interface.handles import pose_from_quaternion
+from cartesio_cli.interface.handles import (
+    CONTROL_MODES,
+    LAMBDA_MAX,
+    LIMIT_RANGES,
+    MAX_WEIGHT,
+    pose_from_quaternion,
+)
 from cartesio_cli.stack.loader import load_problem
 
 if TYPE_CHECKING:
     from cartesio_cli.runtime.loop import ControlLoop
 
-# Methods a command may call, by target: per task (on its handle) or global.
-TASK_METHODS = {
-    "set_pose_reference": ("pose",),
-    "set_waypoints": ("waypoints", "incremental"),
-    "set_velocity_reference": ("twist", "frame"),
-    "abort": (),
-    "set_base_link": ("base_link",),
-    "set_control_mode": ("mode",),
-    "set_active": ("active",),
-    "set_lambda": ("value",),
-    "set_weight": ("weight",),
-    "set_velocity_limits": ("linear", "angular"),
-    "set_acceleration_limits": ("linear", "angular"),
-    "set_jerk_limits": ("linear", "angular"),
-    "set_position_reference": ("position",),
-    "set_reference_posture": ("posture",),
+
+@dataclass(frozen=True)
+class Arg:
+    """One argument of a command: its rule (raises :class:`CartesioError`) and whether it
+    must be given."""
+
+    rule: Callable[[Any, str], Any]
+    required: bool = True
+
+
+def _optional(rule: Callable[[Any, str], Any]) -> Arg:
+    return Arg(lambda v, w: None if v is None else rule(v, w), required=False)
+
+
+def _waypoints(value: Any, what: str) -> None:
+    items = rules.sequence(value, what, 1, rules.MAX_ITEMS)
+    previous = 0.0
+    for i, item in enumerate(items):
+        pair = rules.sequence(item, f"waypoint {i}", 2, 2)
+        t = rules.number(pair[0], f"waypoint {i} time", 0.0, rules.MAX_WAYPOINT_TIME, low_open=True)
+        if t <= previous:
+            raise CartesioError(
+                f"waypoint {i} time {t:g} s is not after the previous ({previous:g} s)"
+            )
+        previous = t
+        rules.pose(pair[1], f"waypoint {i} pose")
+
+
+def _weight(value: Any, what: str) -> None:
+    if isinstance(value, list | tuple | np.ndarray):
+        for i, w in enumerate(rules.sequence(value, what, 1, rules.MAX_ITEMS)):
+            rules.number(w, f"{what}[{i}]", 0.0, MAX_WEIGHT)
+    else:
+        rules.number(value, what, 0.0, MAX_WEIGHT)
+
+
+def _posture(value: Any, what: str) -> None:
+    for joint, position in rules.mapping(value, what).items():
+        rules.name(joint, "a joint name")
+        rules.number(
+            position,
+            f"joint '{rules.quote(joint)[1:-1]}' position",
+            -rules.MAX_COORDINATE,
+            rules.MAX_COORDINATE,
+        )
+
+
+def _limits(kind: str) -> dict[str, Arg]:
+    (lo_lin, hi_lin), (lo_ang, hi_ang) = LIMIT_RANGES[kind]
+    return {
+        "linear": Arg(lambda v, w: rules.number(v, f"linear {kind} limit", lo_lin, hi_lin)),
+        "angular": Arg(lambda v, w: rules.number(v, f"angular {kind} limit", lo_ang, hi_ang)),
+    }
+
+
+_NAME = Arg(lambda v, w: rules.name(v, w))
+_BOOL = Arg(lambda v, w: rules.boolean(v, w))
+
+#: The commands, by target: per task (methods of its handle) or global; each argument with
+#: its rule. Checked in the submitting thread (:meth:`Command.validate`), so a malformed
+#: command never reaches the control loop.
+TASK_METHODS: dict[str, dict[str, Arg]] = {
+    "set_pose_reference": {"pose": Arg(lambda v, w: rules.pose(v, w))},
+    "set_waypoints": {"waypoints": Arg(_waypoints), "incremental": _optional(rules.boolean)},
+    "set_velocity_reference": {
+        "twist": Arg(lambda v, w: rules.vector(v, w, 6, rules.MAX_TWIST)),
+        "frame": _optional(rules.name),
+    },
+    "abort": {},
+    "set_base_link": {"base_link": _NAME},
+    "set_control_mode": {"mode": Arg(lambda v, w: rules.choice(v, "control mode", CONTROL_MODES))},
+    "set_active": {"active": _BOOL},
+    "set_lambda": {"value": Arg(lambda v, w: rules.number(v, "lambda", 0.0, LAMBDA_MAX))},
+    "set_weight": {"weight": Arg(_weight)},
+    "set_velocity_limits": _limits("velocity"),
+    "set_acceleration_limits": _limits("acceleration"),
+    "set_jerk_limits": _limits("jerk"),
+    "set_position_reference": {"position": Arg(lambda v, w: rules.vector(v, w, 3))},
+    "set_reference_posture": {"posture": Arg(_posture)},
 }
-GLOBAL_METHODS = {
-    "reset": (),
-    "load_controller": ("name", "stack"),  # stack: a stack file path (default: the current)
-    "set_module": ("name", "enabled"),
+GLOBAL_METHODS: dict[str, dict[str, Arg]] = {
+    "reset": {},
+    # stack: a stack file path (default: the running controller's stack)
+    "load_controller": {"name": _NAME, "stack": _optional(lambda v, w: rules.name(v, w, 4096))},
+    "set_module": {"name": _NAME, "enabled": _BOOL},
 }
 
 
@@ -74,20 +146,46 @@ class Command:
     source: str = "api"
 
     def validate(self) -> None:
-        """Check the method and argument names (values are checked when applied)."""
+        """Check the method, the argument names and every value against its rule.
+
+        Only what needs the robot (link names, joint limits, how far a target is) is left for
+        the handle, when the command is applied.
+        """
         table = GLOBAL_METHODS if self.task is None else TASK_METHODS
-        if self.method not in table:
+        kind = "global" if self.task is None else "task"
+        if not isinstance(self.method, str) or self.method not in table:
+            method = self.method if isinstance(self.method, str) else ""
             raise CartesioError(
-                f"unknown {'global' if self.task is None else 'task'} command '{self.method}'",
-                task=self.task,
-                suggestions=close_matches(self.method, table),
+                f"unknown {kind} command {rules.quote(self.method)}",
+                task=self._task_name(),
+                suggestions=close_matches(method, table),
             )
-        unknown = set(self.args) - set(table[self.method])
+        if self.task is not None:
+            rules.name(self.task, "a task name")
+        schema = table[self.method]
+        if not isinstance(self.args, dict):
+            raise CartesioError(f"command '{self.method}': its arguments must be a mapping")
+        unknown = [k for k in self.args if k not in schema]
         if unknown:
             raise CartesioError(
-                f"command '{self.method}' takes {list(table[self.method])}, not {sorted(unknown)}",
+                f"command '{self.method}' takes {list(schema) or 'no arguments'}, "
+                f"not {rules.quote(unknown)}",
                 task=self.task,
             )
+        for key, arg in schema.items():
+            if key not in self.args:
+                if arg.required:
+                    raise CartesioError(
+                        f"command '{self.method}' needs '{key}'", task=self.task, key=key
+                    )
+                continue
+            try:
+                arg.rule(self.args[key], key)
+            except CartesioError as exc:
+                raise CartesioError(exc.message, task=self.task, key=key) from None
+
+    def _task_name(self) -> str | None:
+        return self.task if isinstance(self.task, str) and self.task.isprintable() else None
 
     def apply(self, loop: ControlLoop) -> Any:
         """Run the call on the loop's current controller; raises :class:`CartesioError`."""
