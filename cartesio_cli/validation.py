@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from cartesio_cli.errors import CartesioError
 
@@ -185,6 +186,62 @@ def vector(
     for i, item in enumerate(items):
         number(item, f"{what}[{i}]", -bound, bound, **where)
     return np.asarray(items, dtype=float)
+
+
+def array(
+    value: Any, what: str, shape: tuple[int, ...], bound: float = MAX_COORDINATE, **where: Any
+) -> np.ndarray:
+    """``value`` as a float array of ``shape``, finite and within ``±bound``."""
+    try:
+        result = np.asarray(value, dtype=float).reshape(shape)
+    except (TypeError, ValueError, OverflowError):
+        raise CartesioError(
+            f"{what} must have shape {shape}, got {quote(value)}", **where
+        ) from None
+    if not np.all(np.isfinite(result)):
+        raise CartesioError(f"{what} is not finite: {quote(result.tolist())}", **where)
+    if result.size and float(np.abs(result).max()) > bound:
+        raise CartesioError(
+            f"{what} is out of range (|x| <= {bound:g}): {quote(result.tolist())}", **where
+        )
+    return result
+
+
+def se3(value: Any, what: str = "pose", **where: Any) -> pin.SE3:
+    """A finite ``pinocchio.SE3`` with a proper rotation (orthonormal, det +1)."""
+    if not isinstance(value, pin.SE3):
+        raise CartesioError(f"{what} must be a pinocchio.SE3, got {type(value).__name__}", **where)
+    translation = array(value.translation, f"{what} translation", (3,), **where)
+    rotation = array(value.rotation, f"{what} rotation", (3, 3), 2.0, **where)
+    orthonormal = float(np.abs(rotation.T @ rotation - np.eye(3)).max()) <= 1e-6
+    if not orthonormal or np.linalg.det(rotation) < 0:
+        raise CartesioError(f"{what} rotation is not a rotation matrix", **where)
+    return pin.SE3(rotation, translation)
+
+
+def se3_from_quaternion(
+    position: Any, quaternion_xyzw: Any, what: str = "pose", **where: Any
+) -> pin.SE3:
+    """A pose from a position and an ``[x, y, z, w]`` unit quaternion (norm 1 ± 1e-3)."""
+    p = array(position, "position" if what == "pose" else f"{what} position", (3,), **where)
+    q = array(
+        quaternion_xyzw,
+        "quaternion" if what == "pose" else f"{what} quaternion",
+        (4,),
+        2.0,
+        **where,
+    )
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > UNIT_TOLERANCE:
+        raise CartesioError(f"quaternion {q.tolist()} is not unit (norm {norm:.4g})", **where)
+    return pin.SE3(pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix(), p)
+
+
+def se3_from_dict(value: Any, what: str = "pose", **where: Any) -> pin.SE3:
+    """A pose from ``{"position": [x, y, z], "quaternion": [x, y, z, w]}``."""
+    if not isinstance(value, Mapping) or set(value) != {"position", "quaternion"}:
+        raise _fail(what, "{position: [x, y, z], quaternion: [x, y, z, w]}", value, **where)
+    return se3_from_quaternion(value["position"], value["quaternion"], what, **where)
 
 
 def quaternion(value: Any, what: str, **where: Any) -> np.ndarray:

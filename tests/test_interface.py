@@ -9,6 +9,7 @@ from conftest import PANDA_HAND_STACK, ROOT
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.handles import CartesianHandle, ComHandle, PosturalHandle
+from cartesio_cli.interface.planning import planning_delay
 from cartesio_cli.session import Session
 from cartesio_cli.stack import load_problem, problem_from_dict
 
@@ -75,9 +76,17 @@ def test_waypoints_are_reached_on_time_with_continuous_velocity() -> None:
         (2.0, moved(start, [0.1, 0.1, -0.05], [0.2, 0.0, 0.3])),
         (3.0, moved(start, [0.0, 0.1, -0.1])),
     ]
-    hand.set_waypoints(waypoints)
+    plan = hand.set_waypoints(waypoints)  # several: planned outside the tick
+    assert plan is not None and plan.done()  # offline, at once
     assert hand.get_task_state() == "reaching"
-    log = record(session, hand, 3200)
+    # The motion begins a fixed delay after the command (the same on every machine), and the
+    # task holds meanwhile; waypoint times count from that start.
+    delay = planning_delay(len(waypoints), DT)
+    assert delay == pytest.approx(0.011)
+    log = record(session, hand, 3200 + round(delay / DT))
+    held = log["p"][: round(delay / DT) - 1]
+    assert np.abs(held - start.translation).max() < 1e-9
+    log = {key: values[round(delay / DT) :] for key, values in log.items()}
     for t, pose in waypoints:
         k = int(round(t / DT)) - 1  # log[k] is the state after tick k+1, at time (k+1) dt
         window = range(k - 1, k + 2)
@@ -259,11 +268,11 @@ def test_bad_calls_raise_one_clear_error_and_keep_the_reference(call, words) -> 
 
 
 def test_quaternion_helper_rejects_non_unit_quaternions() -> None:
-    from cartesio_cli.interface.handles import pose_from_quaternion
+    from cartesio_cli.validation import se3_from_quaternion as pose_from_quaternion
 
-    pose = pose_from_quaternion([0, 0, 1], [0, 0, 0, 1], "Hand")
+    pose = pose_from_quaternion([0, 0, 1], [0, 0, 0, 1], task="Hand")
     assert np.allclose(pose.rotation, np.eye(3))
     with pytest.raises(CartesioError, match="not unit"):
-        pose_from_quaternion([0, 0, 1], [0, 0, 0, 2], "Hand")
+        pose_from_quaternion([0, 0, 1], [0, 0, 0, 2], task="Hand")
     with pytest.raises(CartesioError, match="not unit"):
-        pose_from_quaternion([0, 0, 1], [0, 0, 0, 0], "Hand")
+        pose_from_quaternion([0, 0, 1], [0, 0, 0, 0], task="Hand")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -125,9 +126,51 @@ class _Failing:
             raise RuntimeError("boom in tick")
 
 
+def test_a_failing_feedback_module_is_switched_off_and_counted_and_the_loop_goes_on() -> None:
+    session = Session.build(problem_from_dict(PANDA))
+    module = _Failing(after=20)
+    session.loop.modules.append(module)
+    runner = RealtimeRunner(session.loop)
+    runner.start()
+    try:
+        assert runner.wait_for_tick(300, 5.0) is not None and runner.error is None
+        faults = session.loop.faults
+        assert faults.count == 1 and module.ticks == 21  # raised once, then never run again
+        assert "feedback module 'failing': RuntimeError: 'boom in tick'" in faults.last
+        client = CartesianClient(LocalTransport(runner))
+        hand = client.get_task("Hand")
+        goal = hand.get_current_pose()
+        goal.translation = goal.translation + np.array([0.0, 0.0, -0.02])
+        hand.set_pose_reference(goal)
+        assert hand.wait_reach(5.0)
+        assert np.linalg.norm(hand.get_current_pose().translation - goal.translation) < 1e-3
+    finally:
+        runner.stop()
+
+
+class _FailingBackend:
+    """A robot whose driver breaks after a few ticks (the loop cannot go on without it)."""
+
+    def __init__(self, inner: Any, after: int) -> None:
+        self.inner, self.after, self.steps = inner, after, 0
+        self.name = inner.name
+
+    def read(self) -> Any:
+        return self.inner.read()
+
+    def write(self, q: Any, v: Any) -> None:
+        self.inner.write(q, v)
+
+    def step(self, dt: float) -> None:
+        self.steps += 1
+        if self.steps > self.after:
+            raise RuntimeError("boom in the driver")
+        self.inner.step(dt)
+
+
 def test_a_loop_that_died_says_why_to_its_clients() -> None:
     session = Session.build(problem_from_dict(PANDA))
-    session.loop.modules.append(_Failing(after=20))
+    session.loop.backend = _FailingBackend(session.loop.backend, after=20)
     runner = RealtimeRunner(session.loop)
     runner.start()
     try:

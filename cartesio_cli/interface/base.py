@@ -19,7 +19,9 @@ from typing import ClassVar
 import numpy as np
 
 from cartesio_cli.errors import unknown_name_error
+from cartesio_cli.faults import FaultLog
 from cartesio_cli.interface.handles import TaskHandle, make_handle
+from cartesio_cli.interface.planning import InlinePlanner, Planner
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.solver.hqp import HqpResult
 from cartesio_cli.stack.problem import Problem
@@ -41,6 +43,9 @@ class CartesianInterface(ABC):
         self.time = 0.0
         self._handles: dict[str, TaskHandle] = {}
         self.last_result = HqpResult(np.zeros(robot.nv))
+        self.faults = FaultLog()  # the loop gives every controller it runs its own log
+        # Plans waypoint trajectories (at once offline; a runner installs a worker thread).
+        self.planner: Planner = InlinePlanner()
         # Advances the control loop by one tick when nothing else drives it (offline runs):
         # then wait_reach() waits in control time instead of wall-clock time.
         self.driver: Callable[[], object] | None = None
@@ -76,9 +81,21 @@ class CartesianInterface(ABC):
         """Advance every task's reference to ``time`` and solve (the model must be updated)."""
         self.time = time
         for handle in self._unique_handles():
-            handle.update(time, period)
+            try:
+                handle.update(time, period)
+            except Exception as exc:  # a library failure on odd input: that task holds
+                self._task_fault(handle, exc)
         self.last_result = self.solve()
         return self.last_result
+
+    def _task_fault(self, handle: TaskHandle, exc: Exception) -> None:
+        """A task's reference generation failed: count it, and hold where the robot is."""
+        self.faults.record(f"task '{handle.name}'", exc)
+        try:
+            handle.reset()
+        except Exception as again:  # cannot even hold: leave the task out of the problem
+            self.faults.record(f"task '{handle.name}' (holding)", again)
+            handle.task.active = False
 
     @abstractmethod
     def solve(self) -> HqpResult:

@@ -10,8 +10,11 @@ Poses are ``pinocchio.SE3`` in the task's base link; twists are ``[v, ω]`` (6-D
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import CancelledError, Future
+from dataclasses import replace
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
@@ -20,6 +23,7 @@ import pinocchio as pin
 
 from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.interface.planning import plan_waypoints, planning_delay, waypoint_times
 from cartesio_cli.interface.trajectory import MotionLimits, OnlinePoseFilter, WaypointTrajectory
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.cartesian import CartesianTask
@@ -60,46 +64,7 @@ LIMIT_RANGES = {
 
 
 def _finite(name: str, value: Any, shape: tuple[int, ...], task: str) -> np.ndarray:
-    """``value`` as an array of ``shape`` whose numbers are finite and within the bounds of
-    :mod:`cartesio_cli.validation` (a coordinate 1 km away is a mistake)."""
-    try:
-        array = np.asarray(value, dtype=float).reshape(shape)
-    except (TypeError, ValueError, OverflowError):
-        raise CartesioError(
-            f"{name} must have shape {shape}, got {rules.quote(value)}", task=task
-        ) from None
-    if not np.all(np.isfinite(array)):
-        raise CartesioError(f"{name} is not finite: {rules.quote(array.tolist())}", task=task)
-    if np.abs(array).max(initial=0.0) > rules.MAX_COORDINATE:
-        raise CartesioError(
-            f"{name} is out of range (|x| <= {rules.MAX_COORDINATE:g}): "
-            f"{rules.quote(array.tolist())}",
-            task=task,
-        )
-    return array
-
-
-def _checked_pose(pose: pin.SE3, task: str, what: str = "pose") -> pin.SE3:
-    """A finite pose with a proper rotation (orthonormal, det +1)."""
-    if not isinstance(pose, pin.SE3):
-        raise CartesioError(f"{what} must be a pinocchio.SE3, got {type(pose).__name__}", task=task)
-    translation = _finite(f"{what} translation", pose.translation, (3,), task)
-    rotation = _finite(f"{what} rotation", pose.rotation, (3, 3), task)
-    if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
-        raise CartesioError(f"{what} rotation is not a rotation matrix", task=task)
-    return pin.SE3(rotation, translation)
-
-
-def pose_from_quaternion(
-    position: Sequence[float], quaternion_xyzw: Sequence[float], task: str
-) -> pin.SE3:
-    """A pose from a position and an ``[x, y, z, w]`` quaternion that must be unit (1e-3)."""
-    p = _finite("position", position, (3,), task)
-    q = _finite("quaternion", quaternion_xyzw, (4,), task)
-    norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > 1e-3:
-        raise CartesioError(f"quaternion {q.tolist()} is not unit (norm {norm:.4g})", task=task)
-    return pin.SE3(pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix(), p)
+    return rules.array(value, name, shape, task=task)
 
 
 class TaskHandle:
@@ -189,6 +154,8 @@ class ReferenceHandle(TaskHandle):
         self.velocity_ttl = DEFAULT_VELOCITY_TTL
         self._filter = OnlinePoseFilter(ci.dt, self.limits, self._read_reference())
         self._trajectory: WaypointTrajectory | None = None
+        self._plan: Future[WaypointTrajectory] | None = None  # waypoints being planned
+        self._plan_start = 0.0  # when their motion begins
         self._twist_command = np.zeros(6)
         self._twist_frame: str | None = None
         self._twist_time = -math.inf
@@ -220,7 +187,7 @@ class ReferenceHandle(TaskHandle):
     # ------------------------------------------------------------------ references
     def set_pose_reference(self, pose: pin.SE3) -> None:
         """Go to ``pose`` (in the base link) through the jerk-limited online filter."""
-        pose = _checked_pose(pose, self.name)
+        pose = rules.se3(pose, task=self.name)
         self._require_mode(ControlMode.POSITION, "pose references")
         self._check_reach(pose, "the reference")
         if (
@@ -229,6 +196,7 @@ class ReferenceHandle(TaskHandle):
             and np.array_equal(pose.homogeneous, self._target.homogeneous)
         ):
             return  # the same target again (a streaming client): nothing to re-plan
+        self._cancel_plan()
         self._trajectory = None
         self._target = pose
         self._filter.set_target(pose)
@@ -236,49 +204,71 @@ class ReferenceHandle(TaskHandle):
 
     def set_waypoints(
         self, waypoints: Sequence[tuple[float, pin.SE3]], incremental: bool = False
-    ) -> None:
-        """Pass through timed poses (times in seconds from now, strictly increasing).
+    ) -> Future[WaypointTrajectory] | None:
+        """Pass through timed poses (times in seconds from the start of the motion).
 
         With ``incremental`` each pose is relative to the current reference: its translation
         is added and its rotation applied on the left (both in the base link). Velocity is
         continuous at intermediate waypoints; the task is ``reaching`` until the last one.
-        Raises if the timing would exceed the task's velocity or acceleration limits.
+        Poses may be ``SE3`` or ``{position, quaternion}`` mappings.
+
+        One waypoint is planned at once and starts now; raises if its timing would exceed
+        the task's limits. More are planned outside the tick (:mod:`.planning`): the task
+        holds, the motion starts :func:`planning_delay` later, and the returned future says
+        whether the plan was accepted (a refused plan never moves the task).
         """
         self._require_mode(ControlMode.POSITION, "waypoints")
-        if not waypoints:
-            raise self._error("set_waypoints needs at least one (time, pose)")
-        if len(waypoints) > rules.MAX_ITEMS:
-            raise self._error(
-                f"at most {rules.MAX_ITEMS} waypoints per command, got {len(waypoints)}"
-            )
+        count = len(rules.sequence(waypoints, "waypoints", 1, rules.MAX_ITEMS, task=self.name))
+        waypoint_times(waypoints, self.name)  # malformed lists are refused at once
         start = self._filter.pose()
         now = self._ci.time
-        timed: list[tuple[float, pin.SE3]] = []
-        for i, item in enumerate(waypoints):
-            try:
-                t, pose = item
-            except (TypeError, ValueError):
-                raise self._error(f"waypoint {i} must be (time, pose), got {item!r}") from None
-            pose = _checked_pose(pose, self.name, f"waypoint {i}")
-            if incremental:
-                pose = pin.SE3(pose.rotation @ start.rotation, start.translation + pose.translation)
-            t = rules.number(
-                t, f"waypoint {i} time", 0.0, rules.MAX_WAYPOINT_TIME, low_open=True, task=self.name
-            )
-            self._check_reach(pose, f"waypoint {i}")
-            timed.append((t, pose))  # relative to `now`, the trajectory start
-        try:
-            trajectory = WaypointTrajectory(timed, start, now, self.limits)
-        except ValueError as exc:
-            raise self._error(str(exc)) from None
-        violations = trajectory.check_limits()
-        if violations:
-            raise self._error(
-                "waypoints too fast for the task's limits: " + "; ".join(map(str, violations))
-            )
-        self._trajectory = trajectory
+        robot = self._ci.robot
+        plan = functools.partial(
+            plan_waypoints,
+            list(waypoints),
+            start,
+            now if count == 1 else now + planning_delay(count, self._ci.dt),
+            replace(self.limits),
+            incremental,
+            self.get_current_pose(),
+            robot.reference_radius,
+            self.name,
+        )
+        self._cancel_plan()
+        if count == 1:
+            self._trajectory = plan()
+            self._target = None
+            self._moving = True
+            return None
+        self._filter.reset(start)  # hold, at rest, while the plan is computed
+        self._trajectory = None
         self._target = None
+        self._twist_time = -math.inf
+        self._plan_start = plan.args[2]
+        self._plan = self._ci.planner.submit(plan)
         self._moving = True
+        return self._plan
+
+    def _cancel_plan(self) -> None:
+        if self._plan is not None:
+            self._plan.cancel()
+            self._plan = None
+
+    def _take_plan(self, time: float) -> bool:
+        """At its start, the pending plan becomes the trajectory (True); False while waiting,
+        and when the plan was refused (the task then holds)."""
+        assert self._plan is not None
+        if time + 1e-12 < self._plan_start:
+            return False
+        future, self._plan = self._plan, None
+        if not future.done():  # a machine far slower than planning_delay assumes
+            self._ci.faults.record(f"task '{self.name}'", TimeoutError("waypoint plan late"))
+        try:
+            self._trajectory = future.result()
+        except (CancelledError, CartesioError):
+            self._moving = False  # the command's future says why; the task holds
+            return False
+        return True
 
     def set_velocity_reference(self, twist: Sequence[float], frame: str | None = None) -> None:
         """Move at ``twist`` ([v, ω], in ``frame`` axes; default the base link) for a while.
@@ -307,6 +297,7 @@ class ReferenceHandle(TaskHandle):
 
     def abort(self) -> None:
         """Stop any motion: brake to rest within the acceleration and jerk limits, then hold."""
+        self._cancel_plan()
         if self._trajectory is not None:
             pose, twist = self._trajectory.sample(self._ci.time)
             self._filter.reset(pose, twist)
@@ -410,6 +401,7 @@ class ReferenceHandle(TaskHandle):
     def reset(self) -> None:
         """Hold: the reference becomes the current pose, at rest."""
         self.task.reset_reference()
+        self._cancel_plan()
         self._trajectory = None
         self._twist_time = -math.inf
         self._target = None
@@ -419,6 +411,8 @@ class ReferenceHandle(TaskHandle):
     def update(self, time: float, dt: float) -> None:
         if self.mode == ControlMode.DISABLED or not self._moving:
             return
+        if self._plan is not None and not self._take_plan(time):
+            return  # holding until the waypoints' motion begins (the filter is at rest)
         if self._trajectory is not None:
             pose, twist = self._trajectory.sample(time)
             self._write_reference(pose, twist)
@@ -499,6 +493,7 @@ class CartesianHandle(ReferenceHandle):
         if base_link == self.ctask.distal_link:
             raise self._error("the base link cannot be the distal link itself")
         self.ctask.set_base(base_link)
+        self._cancel_plan()
         self._trajectory = None
         self._target = None
         self._twist_time = -math.inf

@@ -419,6 +419,14 @@ def _knot_rates(
     return velocities, accelerations
 
 
+_LIMIT_NAMES = (
+    "max_linear_velocity",
+    "max_angular_velocity",
+    "max_linear_acceleration",
+    "max_angular_acceleration",
+)
+
+
 class WaypointTrajectory:
     """A C2-smooth pose trajectory through timed waypoints, from rest to rest.
 
@@ -441,11 +449,15 @@ class WaypointTrajectory:
         start_time: float,
         limits: MotionLimits | None = None,
         stop_at_waypoints: bool = False,
+        lazy: bool = False,
     ) -> None:
         """Plan from ``start`` at rest at ``start_time`` through ``waypoints``.
 
         ``waypoints`` holds ``(time, pose)`` pairs with times relative to ``start_time``,
         strictly increasing and > 0; a ``ValueError`` names the first offending index.
+        With ``lazy`` the segments are built when first needed (or by :meth:`build_next`), so
+        that a long list costs the control loop one segment per tick (see
+        :class:`WaypointPlanning`); the trajectory is the same either way.
         """
         times = _relative_times(waypoints)
         if not math.isfinite(start_time):
@@ -463,10 +475,32 @@ class WaypointTrajectory:
                 for a, b, h in zip(self._poses[:-1], self._poses[1:], durations, strict=True)
             ]
         )
-        velocities, accelerations = _knot_rates(rates, durations, stop_at_waypoints)
-        self._segments = [
-            self._segment(i, float(h), velocities, accelerations) for i, h in enumerate(durations)
-        ]
+        self._velocities, self._accelerations = _knot_rates(rates, durations, stop_at_waypoints)
+        self._durations = durations
+        self._segments: list[_Segment | None] = [None] * len(durations)
+        self.built = 0  # segments built so far, in order
+        if not lazy:
+            while self.build_next() is not None:
+                pass
+
+    def build_next(self) -> _Segment | None:
+        """Build the next segment not built yet (None when all are)."""
+        if self.built == len(self._segments):
+            return None
+        index = self.built
+        segment = self._segment(
+            index, float(self._durations[index]), self._velocities, self._accelerations
+        )
+        self._segments[index] = segment
+        self.built += 1
+        return segment
+
+    def _get_segment(self, index: int) -> _Segment:
+        while self.built <= index:  # a lazy trajectory sampled ahead of its planning
+            self.build_next()
+        segment = self._segments[index]
+        assert segment is not None
+        return segment
 
     def _segment(
         self, index: int, duration: float, velocities: Vector, accelerations: Vector
@@ -539,25 +573,28 @@ class WaypointTrajectory:
         """
         if self._limits is None:
             raise ValueError("check_limits() needs the trajectory to be built with limits")
-        names = (
-            "max_linear_velocity",
-            "max_angular_velocity",
-            "max_linear_acceleration",
-            "max_angular_acceleration",
-        )
-        peaks = dict.fromkeys(names, (0.0, self.start_time))
-        for segment in self._segments:
-            times, values = self._segment_derivatives(segment, samples_per_segment)
-            for name, value in zip(names, values, strict=True):
-                component = np.max(np.abs(value), axis=1)
-                k = int(np.argmax(component))
-                if component[k] > peaks[name][0]:
-                    peaks[name] = (float(component[k]), float(times[k]))
+        violations: dict[str, LimitViolation] = {}
+        for index in range(len(self._segments)):
+            for found in self.segment_violations(index, samples_per_segment):
+                if (
+                    found.limit_name not in violations
+                    or found.peak > violations[found.limit_name].peak
+                ):
+                    violations[found.limit_name] = found
+        return [violations[name] for name in _LIMIT_NAMES if name in violations]
+
+    def segment_violations(self, index: int, samples: int = 200) -> list[LimitViolation]:
+        """The peaks of segment ``index`` above the limits (building it if needed)."""
+        if self._limits is None:
+            raise ValueError("checking limits needs the trajectory to be built with limits")
+        times, values = self._segment_derivatives(self._get_segment(index), samples)
         violations = []
-        for name, (peak, time) in peaks.items():
+        for name, value in zip(_LIMIT_NAMES, values, strict=True):
+            component = np.max(np.abs(value), axis=1)
+            k = int(np.argmax(component))
             limit = float(getattr(self._limits, name))
-            if peak > limit * (1 + _LIMIT_TOLERANCE):
-                violations.append(LimitViolation(name, peak, limit, time))
+            if component[k] > limit * (1 + _LIMIT_TOLERANCE):
+                violations.append(LimitViolation(name, float(component[k]), limit, float(times[k])))
         return violations
 
     def _segment_derivatives(
@@ -598,7 +635,7 @@ class WaypointTrajectory:
             return pin.SE3(self._poses[0]), np.zeros(_DOFS), acceleration
         if t >= self._knot_times[-1]:
             return pin.SE3(self._poses[-1]), np.zeros(_DOFS), acceleration
-        segment = self._segments[self.segment_index(t)]
+        segment = self._get_segment(self.segment_index(t))
         tau = t - segment.start_time
         powers = tau**_POWERS
         value = powers @ segment.coefficients

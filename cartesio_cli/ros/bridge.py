@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.runner import RealtimeRunner
@@ -27,6 +28,10 @@ class CallResult:
     message: str = ""
     value: Any = None
     tick: int = 0  # snapshots of this tick or later show the command's effect
+
+
+def _describe(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {rules.quote(str(exc), 200)}"
 
 
 def jsonable(value: Any) -> Any:
@@ -63,11 +68,23 @@ class LoopBridge:
         """Apply a command and wait for it; every failure becomes a rejected result."""
         try:
             future = self.submit(command)
+        except CartesioError as exc:
+            return self.reject(exc.format())
+        except Exception as exc:  # the input broke something: say so, never raise into ROS
+            return self.reject(f"command {rules.quote(command.method)} refused: {_describe(exc)}")
+        try:
             value = future.result(timeout)
         except CartesioError as exc:
             return self.reject(exc.format())
         except FutureTimeout:
-            return self.reject(f"no answer from the control loop within {timeout} s")
+            if future.cancel():  # not applied yet: it never will be
+                return self.reject(f"no answer from the control loop within {timeout:g} s")
+            return self.reject(
+                f"no answer from the control loop within {timeout:g} s (the command was "
+                "applied and may still complete)"
+            )
+        except Exception as exc:
+            return self.reject(f"command {rules.quote(command.method)} failed: {_describe(exc)}")
         return CallResult(True, "", jsonable(value), self.runner.loop.ticks + 1)
 
     def reject(self, message: str) -> CallResult:

@@ -39,6 +39,7 @@ from cartesio_cli.ros.conversions import (
 from cartesio_cli.ros.endpoints import POSE_KINDS
 from cartesio_cli.ros.tf import TfTree
 from cartesio_cli.runtime.snapshot import Snapshot
+from cartesio_cli.validation import safe_text
 
 STATIC_QOS = QoSProfile(
     depth=1,
@@ -229,6 +230,7 @@ class SnapshotPublisher:
             solver_status=snapshot.solver_status,
             rate=1.0 / runner.loop.dt,
             period_mean=timing.period_mean,
+            period_max=timing.period_max,
             jitter_rms=timing.jitter_rms,
             jitter_p99=timing.jitter_p99,
             compute_p50=timing.compute_p50,
@@ -239,6 +241,8 @@ class SnapshotPublisher:
             rejected_commands=int(self.bridge.rejected),
             position_limit_violations=int(stats.position_violations),
             velocity_limit_violations=int(stats.velocity_violations),
+            faults=int(runner.loop.faults.count),
+            last_fault=safe_text(runner.loop.faults.last),
         )
         msg.header.stamp = stamp
         return msg

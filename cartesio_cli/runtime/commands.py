@@ -28,12 +28,14 @@ from cartesio_cli.interface.handles import (
     LAMBDA_MAX,
     LIMIT_RANGES,
     MAX_WEIGHT,
-    pose_from_quaternion,
 )
 from cartesio_cli.stack.loader import load_problem
 
 if TYPE_CHECKING:
     from cartesio_cli.runtime.loop import ControlLoop
+
+
+PLAN_WAIT = 30.0  # s a caller waits for its waypoints to be planned
 
 
 @dataclass(frozen=True)
@@ -131,9 +133,7 @@ def pose_to_dict(pose: pin.SE3) -> dict[str, list[float]]:
 
 def pose_from_dict(data: Any, task: str) -> pin.SE3:
     """The inverse of :func:`pose_to_dict`, validating shape, finiteness and unit norm."""
-    if not isinstance(data, dict) or set(data) != {"position", "quaternion"}:
-        raise CartesioError(f"a pose is {{position, quaternion}}, got {data!r}", task=task)
-    return pose_from_quaternion(data["position"], data["quaternion"], task)
+    return rules.se3_from_dict(data, task=task)
 
 
 @dataclass(frozen=True)
@@ -268,7 +268,11 @@ class CommandingHandle:
 
             def call(*args: Any, **kwargs: Any) -> Any:
                 command = command_from_call(task, name, *args, source=self._source, **kwargs)
-                return self._loop.execute(command)
+                result = self._loop.execute(command)
+                if isinstance(result, Future):  # planned outside the tick: wait for the plan
+                    self._loop.controller.wait_until(result.done, PLAN_WAIT)
+                    return result.result(timeout=0)
+                return result
 
             return call
         return getattr(self._handle, name)

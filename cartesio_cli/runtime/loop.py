@@ -5,6 +5,7 @@ from __future__ import annotations
 import time as _time
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -13,8 +14,10 @@ import numpy as np
 from cartesio_cli.backends.base import Backend
 from cartesio_cli.controllers.registry import controller_class
 from cartesio_cli.errors import CartesioError, unknown_name_error
+from cartesio_cli.faults import FaultLog
 from cartesio_cli.feedback.base import FeedbackModule
 from cartesio_cli.interface.base import CartesianInterface
+from cartesio_cli.interface.planning import Planner, chain
 from cartesio_cli.interface.targets import TargetSchedule
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.commands import Command, CommandQueue
@@ -85,6 +88,10 @@ class ControlLoop:
         self.command_listeners: list[Callable[[float, Command, str | None], None]] = []
         self.last_compute_time = 0.0
         self.modules: list[FeedbackModule] = []  # run between reading the robot and solving
+        self.faults = FaultLog()
+        controller.faults = self.faults
+        self.planner: Planner = controller.planner
+        self.failed_modules: set[str] = set()  # modules that raised: no longer run
 
     def tick(self) -> HqpResult:
         """One control period: apply queued commands, then read, solve, command."""
@@ -95,11 +102,19 @@ class ControlLoop:
             self.q = state.q.copy()
         self.robot.update(self.q)
         if state is not None:
-            for module in self.modules:
-                module.update(self.controller, state, self.dt)
+            self._update_modules(state)
         if self.schedule is not None:
-            self.schedule.update(self.time)
-        result = self.controller.update(self.time, self.dt)
+            try:
+                self.schedule.update(self.time)
+            except Exception as exc:  # a target the robot cannot take: drop the schedule
+                self.faults.record("stack targets", exc)
+                self.schedule = None
+        try:
+            result = self.controller.update(self.time, self.dt)
+        except Exception as exc:  # never stop the robot on a solver or task failure
+            message = self.faults.record(f"controller '{self.controller.name}'", exc)
+            result = HqpResult(np.zeros(self.robot.nv), "failed", message)
+            self.controller.last_result = result
         self.v = result.x
         if self.feedback:
             # Closed loop: kinematics from the measured state, but the position reference
@@ -124,6 +139,16 @@ class ControlLoop:
         self.stats.record(result, elapsed)
         return result
 
+    def _update_modules(self, state: Any) -> None:
+        for module in self.modules:
+            if module.name in self.failed_modules:
+                continue
+            try:
+                module.update(self.controller, state, self.dt)
+            except Exception as exc:  # a failing module stops running, the loop goes on
+                self.faults.record(f"feedback module '{module.name}'", exc)
+                self.failed_modules.add(module.name)
+
     def execute(self, command: Command) -> Any:
         """Apply a command now, in the calling thread, and tell the command listeners.
 
@@ -146,10 +171,22 @@ class ControlLoop:
 
     def _apply_commands(self) -> None:
         for command, future in self.commands.drain():
+            if not future.set_running_or_notify_cancel():
+                continue  # its caller gave up waiting before the loop got to it
             try:
-                future.set_result(self.execute(command))
+                value = self.execute(command)
             except CartesioError as exc:
                 future.set_exception(exc)
+                continue
+            if isinstance(value, Future):  # planned outside the tick: done when the plan is
+                chain(value, future)
+            else:
+                future.set_result(value)
+
+    def use_planner(self, planner: Planner) -> None:
+        """Plan waypoints with ``planner`` from now on (this controller and the next ones)."""
+        self.planner = planner
+        self.controller.planner = planner
 
     def module(self, name: str) -> FeedbackModule:
         """A feedback module by name."""
@@ -169,6 +206,8 @@ class ControlLoop:
         controller = cls(self.robot, problem or self.controller.problem, self.dt)
         controller.time = self.time
         controller.driver = self.controller.driver
+        controller.faults = self.faults
+        controller.planner = self.planner
         self.controller = controller
         self.schedule = None  # the targets belonged to the previous controller's tasks
         return controller

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from cartesio_cli.interface.planning import InlinePlanner, ThreadPlanner
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.loop import ControlLoop
 from cartesio_cli.runtime.snapshot import Snapshot, take_snapshot
@@ -30,6 +31,7 @@ class TimingSummary:
 
     ticks: int
     period_mean: float
+    period_max: float
     jitter_rms: float
     jitter_p99: float
     compute_p50: float
@@ -107,6 +109,7 @@ class TimingStats:
         return TimingSummary(
             ticks=self.ticks,
             period_mean=float(periods.mean()),
+            period_max=float(periods.max()),
             jitter_rms=float(np.sqrt(np.mean(deviation**2))),
             jitter_p99=float(np.percentile(deviation, 99)),
             compute_p50=float(np.percentile(computes, 50)),
@@ -143,6 +146,7 @@ class RealtimeRunner:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._published = threading.Condition()
+        self._planner: ThreadPlanner | None = None
 
     # ------------------------------------------------------------------ control
     def start(self) -> None:
@@ -152,6 +156,8 @@ class RealtimeRunner:
         self.loop.robot.update(self.loop.q)
         self._publish(take_snapshot(self.loop, 0.0, self.frames))
         self.loop.controller.driver = None  # waits are in wall-clock time now
+        self._planner = ThreadPlanner()
+        self.loop.use_planner(self._planner)  # waypoints are planned off the loop thread
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="cartesio-control", daemon=True)
         self._thread.start()
@@ -162,6 +168,10 @@ class RealtimeRunner:
         if self._thread is not None:
             self._thread.join(timeout)
             self._thread = None
+        if self._planner is not None:
+            self._planner.close()
+            self.loop.use_planner(InlinePlanner())
+            self._planner = None
 
     @property
     def running(self) -> bool:
