@@ -28,6 +28,7 @@ from cartesio_cli.cli_options import (
     SnapshotOpt,
     SrdfOpt,
     StackArg,
+    StackDirOpt,
     SubnetOpt,
     UrdfOpt,
     VideoOpt,
@@ -36,6 +37,7 @@ from cartesio_cli.cli_options import (
     WebPortOpt,
     exclusive,
     output_path,
+    stack_folders,
 )
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.entry import run_app
@@ -238,6 +240,7 @@ def run(
     ] = False,
     domain_id: DomainOpt = None,
     subnet: SubnetOpt = False,
+    stack_dir: StackDirOpt = None,
     record: RecordOpt = None,
     no_record: NoRecordOpt = False,
     bag_storage: BagStorageOpt = "mcap",
@@ -263,7 +266,12 @@ def run(
         session.record_video(video)
     bag = None if no_record else (record or _default_bag(stack))
     if ros:
-        _serve_ros(session, bag, bag_storage, domain_id, subnet, duration)
+        from cartesio_cli.ros.server import ServerConfig
+
+        config = ServerConfig(
+            domain_id=domain_id, subnet=subnet, stack_dirs=stack_folders(stack_dir)
+        )
+        _serve_ros(session, bag, bag_storage, config, duration)
         return
     if bag is not None:
         from cartesio_cli.record import attach_recorder
@@ -299,12 +307,11 @@ def _serve_ros(
     session: Session,
     bag: Path | None,
     storage: str,
-    domain_id: int | None,
-    subnet: bool,
+    config: Any,
     duration: float | None,
 ) -> None:
     """Serve the ROS 2 API in real time until Ctrl-C (or ``duration``), recording the run."""
-    from cartesio_cli.ros.server import ServerConfig, serve
+    from cartesio_cli.ros.server import serve
 
     def prepare(server: Any) -> None:
         if bag is not None:
@@ -318,8 +325,7 @@ def _serve_ros(
 
     session.loop.schedule = None  # the stack's targets are for offline runs
     try:
-        timing = serve(session, ServerConfig(domain_id=domain_id, subnet=subnet), duration,
-                       on_ready=ready, prepare=prepare)  # fmt: skip
+        timing = serve(session, config, duration, on_ready=ready, prepare=prepare)
     finally:
         session.close()
     console.print(

@@ -155,6 +155,14 @@ def behaviour_path(text: str) -> Path:
     return _given_or_shipped(text, "behaviors", ".py")
 
 
+def stack_folders(paths: list[Path] | None) -> tuple[Path, ...]:
+    """``--stack-dir`` values, each an existing folder."""
+    for path in paths or []:
+        if not path.is_dir():
+            raise CartesioError(f"--stack-dir {path}: not a folder")
+    return tuple(paths or ())
+
+
 def exclusive(**given: object) -> None:
     """Refuse options that exclude each other: ``exclusive(record=..., no_record=...)``."""
     present = [name for name, value in given.items() if value not in (None, False)]
@@ -250,6 +258,15 @@ DomainOpt = Annotated[
         help=f"ROS_DOMAIN_ID, 0..{MAX_DOMAIN_ID} (default: the environment's).",
         min=0,
         max=MAX_DOMAIN_ID,
+    ),
+]
+StackDirOpt = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--stack-dir",
+        help="A folder whose stack files remote clients may load (load_controller); "
+        "repeatable. By default only the started stack.",
+        parser=input_path,
     ),
 ]
 SubnetOpt = Annotated[

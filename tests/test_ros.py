@@ -466,7 +466,7 @@ def test_malformed_input_is_rejected_and_the_server_keeps_running(client: RosCli
     texts = lambda: " | ".join(m.data for m in errors.wait(1, 5.0))  # noqa: E731
     assert wait_for(lambda: len(errors.messages) >= 5, 10.0), texts()
     for expected in (
-        "not finite",
+        "pose position[0] must be a finite number",
         "is not unit",
         "is in frame 'panda_link3'",
         "unknown joint 'panda_joint42'",
@@ -489,7 +489,7 @@ def test_malformed_input_is_rejected_and_the_server_keeps_running(client: RosCli
         client.call(Command("abort", "Elbow"))
     with pytest.raises(CartesioError, match="unknown joint 'elbow'"):
         client.get_task("Postural").set_reference_posture({"elbow": 0.0})
-    with pytest.raises(CartesioError, match="not finite"):
+    with pytest.raises(CartesioError, match="must be a finite number"):
         hand.reach([(0.5, pin.SE3(np.eye(3), np.array([np.nan, 0.0, 0.0])))])
     with pytest.raises(CartesioError, match="as many times as frames"):
         from cartesio_msgs.action import Reach

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import queue
+from collections.abc import Iterable
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,6 +20,8 @@ from cartesio_cli.errors import CartesioError
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.runner import RealtimeRunner
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
+
+MAX_QUEUED_ERRORS = 1000  # rejection messages waiting for the errors topic
 
 
 @dataclass(frozen=True)
@@ -47,12 +51,53 @@ def jsonable(value: Any) -> Any:
     return value
 
 
+@dataclass(frozen=True)
+class StackPolicy:
+    """Which stack files a remote client may name in ``load_controller``.
+
+    Only the stacks the server was started with, and files under the folders named at start
+    (``--stack-dir``): a remote client must not read the server's other files, nor learn
+    whether they exist (every refusal reads the same).
+    """
+
+    stacks: tuple[Path, ...] = ()
+    folders: tuple[Path, ...] = ()
+
+    def resolve(self, name: str) -> Path:
+        """The allowed file ``name`` stands for (absolute), or a :class:`CartesioError`."""
+        candidates = [Path(name)] if Path(name).is_absolute() else []
+        candidates += [folder / name for folder in self.folders]
+        candidates += [s for s in self.stacks if s.name == name or str(s) == name]
+        for candidate in candidates:
+            try:
+                resolved = candidate.resolve()
+            except (OSError, RuntimeError, ValueError):
+                continue
+            if resolved in self.stacks or any(resolved.is_relative_to(f) for f in self.folders):
+                return resolved
+        raise CartesioError(
+            f"stack {rules.quote(name)} is not one this server may load: only the stacks it "
+            "was started with and files under its --stack-dir folders"
+        )
+
+    @classmethod
+    def of(cls, stacks: Iterable[Path | None], folders: Iterable[Path]) -> StackPolicy:
+        """A policy from the started stacks and the ``--stack-dir`` folders."""
+        return cls(
+            tuple(Path(s).resolve() for s in stacks if s is not None),
+            tuple(Path(f).resolve() for f in folders),
+        )
+
+
 class LoopBridge:
     """Submits commands to a :class:`RealtimeRunner` and reports rejected ones."""
 
-    def __init__(self, runner: RealtimeRunner, source: str = "ros") -> None:
+    def __init__(
+        self, runner: RealtimeRunner, source: str = "ros", stacks: StackPolicy | None = None
+    ) -> None:
         self.runner = runner
         self.source = source
+        self.stacks = stacks or StackPolicy()
         self.rejected = 0
         self.errors: queue.SimpleQueue[str] = queue.SimpleQueue()
 
@@ -61,7 +106,16 @@ class LoopBridge:
         return Command(method, task, args, self.source)
 
     def submit(self, command: Command) -> Future[Any]:
-        """Queue a command (raises :class:`CartesioError` if invalid or the queue is full)."""
+        """Queue a command (raises :class:`CartesioError` if invalid, not allowed from a
+        remote client, or if the queue is full)."""
+        if command.method == "load_controller" and command.task is None:
+            command.validate()
+            stack = command.args.get("stack")
+            if stack:
+                allowed = str(self.stacks.resolve(stack))
+                command = Command(
+                    command.method, None, {**command.args, "stack": allowed}, command.source
+                )
         return self.runner.submit(command)
 
     def call(self, command: Command, timeout: float = 2.0) -> CallResult:
@@ -95,7 +149,8 @@ class LoopBridge:
     def report(self, message: str) -> None:
         """Count a rejected input and queue its message for the ``errors`` topic (any thread)."""
         self.rejected += 1
-        self.errors.put(message)
+        if self.errors.qsize() < MAX_QUEUED_ERRORS:  # a flood of bad input costs no memory
+            self.errors.put(rules.safe_text(message))
 
     @property
     def latest(self) -> Snapshot:
@@ -106,5 +161,11 @@ class LoopBridge:
         return snapshot
 
     def task(self, name: str) -> TaskSnapshot:
-        """A task's latest state."""
-        return self.latest.tasks[name]
+        """A task's latest state (a clear error if the running controller has no such task)."""
+        task = self.latest.tasks.get(name)
+        if task is None:
+            raise CartesioError(
+                "the running controller has no such task (a load_controller removed it?)",
+                task=name,
+            )
+        return task

@@ -38,8 +38,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.ros import names
+from cartesio_cli.ros import guard, names
 from cartesio_cli.ros.bridge import CallResult, LoopBridge
 from cartesio_cli.ros.conversions import pose_args, posture_args, properties_msg, twist_list
 from cartesio_cli.ros.streams import LatestWins, merge_posture
@@ -53,7 +54,7 @@ QUEUE_DEPTH = 10
 
 def _respond(response: Any, result: CallResult) -> Any:
     response.success = result.success
-    response.message = result.message
+    response.message = rules.safe_text(result.message)
     return response
 
 
@@ -88,10 +89,12 @@ class TaskEndpoints:
 
     # ------------------------------------------------------------------ plumbing
     def _service(self, srv_type: Any, name: str, callback: Any) -> None:
-        self.handles.append(self.node.create_service(srv_type, name, callback))
+        guarded = guard.service(callback, self.bridge.report)
+        self.handles.append(self.node.create_service(srv_type, name, guarded))
 
     def _subscribe(self, msg_type: Any, name: str, callback: Any, raw: bool = False) -> None:
-        sub = self.stream_node.create_subscription(msg_type, name, callback, QUEUE_DEPTH, raw=raw)
+        guarded = guard.subscription(callback, self.bridge.report)
+        sub = self.stream_node.create_subscription(msg_type, name, guarded, QUEUE_DEPTH, raw=raw)
         self.handles.append(sub)
 
     def _stream(self, method: str, args: Callable[[], dict[str, Any]]) -> None:
@@ -108,6 +111,7 @@ class TaskEndpoints:
         """A reference's header frame must be empty or the task's base link."""
         if not frame_id:
             return
+        rules.name(frame_id, "the header's frame_id", task=self.name)
         base = self.bridge.task(self.name).base_link
         if frame_id not in (base, names.tf_frame(base)):
             raise CartesioError(
@@ -132,6 +136,8 @@ class TaskEndpoints:
             frame = msg.header.frame_id
             if frame.startswith(names.TF_PREFIX):
                 frame = frame[len(names.TF_PREFIX) :]
+            if frame:
+                rules.name(frame, "the header's frame_id", task=self.name)
             return {"twist": twist_list(msg.twist), "frame": frame or None}
 
         self._stream("set_velocity_reference", args)
@@ -180,11 +186,15 @@ class GlobalEndpoints:
     def __init__(self, node: Any, bridge: LoopBridge) -> None:
         self.node = node
         self.bridge = bridge
+        services = [
+            (GetTaskList, names.GET_TASK_LIST, self._task_list),
+            (LoadController, names.LOAD_CONTROLLER, self._load_controller),
+            (Trigger, names.RESET, self._reset),
+            (CommandSrv, names.COMMAND, self._command),
+        ]
         self.handles = [
-            node.create_service(GetTaskList, names.GET_TASK_LIST, self._task_list),
-            node.create_service(LoadController, names.LOAD_CONTROLLER, self._load_controller),
-            node.create_service(Trigger, names.RESET, self._reset),
-            node.create_service(CommandSrv, names.COMMAND, self._command),
+            node.create_service(kind, name, guard.service(callback, bridge.report))
+            for kind, name, callback in services
         ]
 
     def _task_list(self, _request: Any, response: Any) -> Any:
@@ -202,21 +212,48 @@ class GlobalEndpoints:
 
     def _command(self, request: Any, response: Any) -> Any:
         try:
-            data = json.loads(request.json)
-            if not isinstance(data, dict) or not isinstance(data.get("method"), str):
-                raise ValueError("expected an object with a 'method'")
-            args = data.get("args", {})
-            if not isinstance(args, dict):
-                raise ValueError("'args' must be an object")
-            task = data.get("task")
-            if task is not None and not isinstance(task, str):
-                raise ValueError("'task' must be a string or null")
-            command = Command(data["method"], task, args, self.bridge.source)
-        except (ValueError, TypeError) as exc:
-            result = self.bridge.reject(f"malformed command JSON: {exc}")
+            command = command_from_json(request.json, self.bridge.source)
+        except CartesioError as exc:
+            result = self.bridge.reject(exc.format())
         else:
             result = self.bridge.call(command)
         _respond(response, result)
-        response.result_json = json.dumps(result.value)
+        try:
+            response.result_json = json.dumps(result.value, allow_nan=False)
+        except (TypeError, ValueError):
+            response.result_json = json.dumps(str(result.value))
         response.tick = result.tick
         return response
+
+
+def command_from_json(text: str, source: str) -> Command:
+    """A :class:`Command` from the JSON text of ``/cartesian/command``, or a clear error."""
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > rules.MAX_JSON_BYTES:
+        raise CartesioError(
+            f"malformed command JSON: {size} bytes (at most {rules.MAX_JSON_BYTES})"
+        )
+    try:
+        data = json.loads(text)
+    except RecursionError:
+        raise CartesioError("malformed command JSON: nested too deeply") from None
+    except ValueError as exc:
+        raise CartesioError(f"malformed command JSON: {rules.quote(str(exc))}") from None
+    if rules.json_depth(data) > rules.MAX_JSON_DEPTH:
+        raise CartesioError(
+            f"malformed command JSON: nested deeper than {rules.MAX_JSON_DEPTH} levels"
+        )
+    if not isinstance(data, dict) or not isinstance(data.get("method"), str):
+        raise CartesioError("malformed command JSON: expected an object with a 'method'")
+    unknown = set(data) - {"method", "task", "args", "source"}
+    if unknown:
+        raise CartesioError(f"malformed command JSON: unknown keys {rules.quote(sorted(unknown))}")
+    args = data.get("args", {})
+    if not isinstance(args, dict):
+        raise CartesioError("malformed command JSON: 'args' must be an object")
+    task = data.get("task")
+    if task is not None and not isinstance(task, str):
+        raise CartesioError("malformed command JSON: 'task' must be a string or null")
+    command = Command(data["method"], task, args, source)
+    command.validate()
+    return command

@@ -10,6 +10,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+from cartesio_cli.faults import FaultLog
 from cartesio_cli.ros.env import configure_environment, import_rclpy
 
 
@@ -42,6 +43,7 @@ class RosNode:
         self._spinners: list[tuple[Any, Any]] = []  # (node, executor)
         self._threads: list[threading.Thread] = []
         self._closed = False
+        self.faults = FaultLog()  # callbacks that raised despite their guards
         try:
             self.node = self.add_node(name, namespace=namespace, events=events, **node_options)
             self.executor = self._spinners[0][1]
@@ -74,11 +76,18 @@ class RosNode:
     def _spin(self, executor: Any) -> None:
         from rclpy.executors import ExternalShutdownException
 
-        try:
-            while self.context.ok() and not self._closed:
+        while self.context.ok() and not self._closed:
+            try:
                 executor.spin_once(timeout_sec=0.1)
-        except ExternalShutdownException:
-            pass
+            except ExternalShutdownException:
+                return
+            except Exception as exc:  # a callback let something out: count it, keep serving
+                self.faults.record("ROS executor", exc)
+                if self._closed:
+                    return
+                self.node.get_logger().error(
+                    f"a callback failed: {type(exc).__name__}: {exc}", throttle_duration_sec=1.0
+                )
 
     def close(self) -> None:
         """Stop the executors, destroy the nodes and shut the context down (idempotent)."""

@@ -17,10 +17,13 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.parameter import Parameter
 
+from cartesio_cli.interface.handles import LAMBDA_MAX
 from cartesio_cli.ros.bridge import LoopBridge
 from cartesio_cli.ros.endpoints import REFERENCE_KINDS
+from cartesio_cli.ros.guard import describe
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.snapshot import TaskSnapshot
+from cartesio_cli.validation import safe_text
 
 Read = Callable[[TaskSnapshot], Any]
 
@@ -57,18 +60,18 @@ def task_properties(task: TaskSnapshot) -> tuple[str, ...]:
 
 
 def command_for(task: str, prop: str, value: Any, source: str) -> Command:
-    """The command that sets one property."""
+    """The command that sets one property (its values checked by the command's rules)."""
     if prop == "active":
-        return Command("set_active", task, {"active": bool(value)}, source)
+        return Command("set_active", task, {"active": value}, source)
     if prop == "lambda":
-        return Command("set_lambda", task, {"value": float(value)}, source)
+        return Command("set_lambda", task, {"value": value}, source)
     if prop == "weight":
-        weights = [float(w) for w in value]
+        weights = list(value)
         weight: Any = weights[0] if len(weights) == 1 else weights
         return Command("set_weight", task, {"weight": weight}, source)
     if prop == "control_mode":
-        return Command("set_control_mode", task, {"mode": str(value)}, source)
-    return Command("set_base_link", task, {"base_link": str(value)}, source)
+        return Command("set_control_mode", task, {"mode": value}, source)
+    return Command("set_base_link", task, {"base_link": value}, source)
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -97,7 +100,7 @@ class TaskParameters:
                 descriptor = ParameterDescriptor(name=name, type=int(kind), description=text)
                 if prop == "lambda":
                     descriptor.floating_point_range = [
-                        FloatingPointRange(from_value=0.0, to_value=1e9, step=0.0)
+                        FloatingPointRange(from_value=0.0, to_value=LAMBDA_MAX, step=0.0)
                     ]
                 node.declare_parameter(name, read(task), descriptor)
                 self._names[name] = (task.name, prop)
@@ -111,12 +114,14 @@ class TaskParameters:
             if owner is None:
                 continue  # not ours (e.g. use_sim_time)
             task, prop = owner
-            value = parameter.value
-            if prop == "lambda" and not math.isfinite(float(value)):
-                return SetParametersResult(successful=False, reason="lambda must be finite")
-            result = self.bridge.call(command_for(task, prop, value, self.bridge.source))
+            try:
+                command = command_for(task, prop, parameter.value, self.bridge.source)
+            except Exception as exc:  # a value of the wrong shape: refused, named
+                reason = f"parameter '{parameter.name}': {describe(exc)}"
+                return SetParametersResult(successful=False, reason=safe_text(reason))
+            result = self.bridge.call(command)
             if not result.success:
-                return SetParametersResult(successful=False, reason=result.message)
+                return SetParametersResult(successful=False, reason=safe_text(result.message))
         return SetParametersResult(successful=True)
 
     def sync(self) -> None:

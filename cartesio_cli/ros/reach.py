@@ -21,10 +21,13 @@ import numpy as np
 from cartesio_msgs.action import Reach
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
+from cartesio_cli.interface.planning import planning_delay
 from cartesio_cli.ros import names
 from cartesio_cli.ros.bridge import LoopBridge
 from cartesio_cli.ros.conversions import pose_args, pose_error, pose_msg
+from cartesio_cli.ros.guard import describe
 from cartesio_cli.runtime.snapshot import TaskSnapshot
+from cartesio_cli.validation import MAX_ITEMS, safe_text
 
 SETTLE_ERROR = 1e-4  # norm of the task error's selected rows (m and rad)
 SETTLE_TIMEOUT = 1.0  # s of waiting for the tracking error after the last waypoint
@@ -80,8 +83,9 @@ class ReachServer:
         def monitor() -> None:
             try:
                 outcome = self._monitor(goal_handle)
-            except Exception as exc:  # the node went away under us, or a bug: end the goal
-                outcome = _Outcome("aborted", Reach.Result(success=False, message=str(exc)))
+            except Exception as exc:  # a removed task, the node gone, a bug: end the goal
+                message = safe_text(describe(exc))
+                outcome = _Outcome("aborted", Reach.Result(success=False, message=message))
             finally:
                 self._threads.discard(threading.current_thread())
             if not self._closed.is_set():
@@ -112,24 +116,30 @@ class ReachServer:
                 f"task '{self.task}': reach needs as many times as frames "
                 f"(got {len(goal.frames)} frames, {len(times)} times)"
             )
+        if len(times) > MAX_ITEMS:
+            return self._fail(
+                f"task '{self.task}': at most {MAX_ITEMS} waypoints per goal, got {len(times)}"
+            )
         waypoints = [[t, pose_args(p)] for t, p in zip(times, goal.frames, strict=True)]
         command = self.bridge.command(
             "set_waypoints", self.task, waypoints=waypoints, incremental=bool(goal.incremental)
         )
-        applied = self.bridge.call(command)
+        # Several waypoints are planned outside the tick: the motion starts after a delay.
+        delay = planning_delay(len(times), self.bridge.runner.loop.dt) if len(times) > 1 else 0.0
+        applied = self.bridge.call(command, timeout=2.0 + 2.0 * delay)
         if not applied.success:
             return self._fail(applied.message)
         start = self._wait_tick(applied.tick)
         if start is None:
             return self._fail(f"task '{self.task}': the control loop stopped")
-        t0 = start.time
+        t0 = start.time + delay
         # Control time can lag the wall clock on a loaded machine: bound both.
         end_control = t0 + max(times) + 10.0
         end_wall = time.monotonic() + 10.0 * max(times) + 30.0
         settle_until: float | None = None
         while not self._closed.is_set():
             snapshot = self.bridge.latest
-            task = snapshot.tasks[self.task]
+            task = self.bridge.task(self.task)
             if goal_handle.is_cancel_requested:
                 self.bridge.call(self.bridge.command("abort", self.task))
                 return _Outcome("canceled", self._result(task, False, "canceled"))

@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from types import FrameType
 from typing import Annotated, Any
 
@@ -30,8 +31,10 @@ from cartesio_cli.cli_options import (
     RateOpt,
     RobotOpt,
     StackArg,
+    StackDirOpt,
     SubnetOpt,
     number_in,
+    stack_folders,
 )
 from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
@@ -52,6 +55,8 @@ class ServerConfig:
     state_rate: float = 100.0
     task_rate: float = 100.0  # current_reference, task_error, com_position
     heartbeat_rate: float = 2.0
+    # Folders whose stack files remote clients may load (besides the started stack).
+    stack_dirs: tuple[Path, ...] = ()
 
     def check(self, loop_rate: float) -> None:
         """Every rate positive and no faster than the loop."""
@@ -89,19 +94,27 @@ class CartesianServer:
         from cartesio_cli.ros.env import import_rclpy
 
         import_rclpy()  # one clear error if ROS 2 is missing
-        from cartesio_cli.ros.bridge import LoopBridge
+        from cartesio_cli.ros.bridge import LoopBridge, StackPolicy
         from cartesio_cli.ros.endpoints import GlobalEndpoints, TaskEndpoints
+        from cartesio_cli.ros.guard import GuardedParameterService
         from cartesio_cli.ros.parameters import TaskParameters
         from cartesio_cli.ros.publishers import Rates, SnapshotPublisher
         from cartesio_cli.ros.reach import ReachServer
         from cartesio_cli.ros.tf import TfTree
 
         config = self.config
-        self.ros = RosNode(NODE_NAME, domain_id=config.domain_id, subnet=config.subnet)
+        self.ros = RosNode(
+            NODE_NAME,
+            domain_id=config.domain_id,
+            subnet=config.subnet,
+            start_parameter_services=False,  # rclpy's would die of a malformed parameter
+        )
         node = self.ros.node
+        GuardedParameterService(node)
         streams = self.ros.add_node(STREAMS_NODE_NAME, events=True, enable_rosout=False)
         self.runner.start()
-        self.bridge = LoopBridge(self.runner)
+        policy = StackPolicy.of([self.session.problem.source], config.stack_dirs)
+        self.bridge = LoopBridge(self.runner, stacks=policy)
         tasks = self.bridge.latest.tasks.values()
         self.endpoints = [TaskEndpoints(node, self.bridge, t, streams) for t in tasks]
         self.global_endpoints = GlobalEndpoints(node, self.bridge)
@@ -242,6 +255,7 @@ def run_server(
     backend: BackendOpt = "kinematic",
     robot: RobotOpt = None,
     play_targets: PlayTargetsOpt = False,
+    stack_dir: StackDirOpt = None,
 ) -> None:
     """Serve a stack's controller on ROS 2 (the server side of ``cartesio run --ros``)."""
     session = Session.build(stack, RobotSource(robot_file=robot), rate, backend)
@@ -254,6 +268,7 @@ def run_server(
         tf_rate=tf_rate,
         state_rate=state_rate,
         task_rate=state_rate,
+        stack_dirs=stack_folders(stack_dir),
     )
     summary = serve(session, config, duration, _print_ready)
     print("timing: " + json.dumps(asdict(summary)), flush=True)

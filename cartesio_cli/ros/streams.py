@@ -15,8 +15,8 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
-from cartesio_cli.errors import CartesioError
 from cartesio_cli.ros.bridge import LoopBridge
+from cartesio_cli.ros.guard import describe
 from cartesio_cli.runtime.commands import Command
 
 Merge = Callable[[Command, Command], Command]
@@ -63,18 +63,19 @@ class LatestWins:
         try:
             command = offer if isinstance(offer, Command) else offer()
             future = self.bridge.submit(command)
-        except CartesioError as exc:
-            self.bridge.report(exc.format())
+        except Exception as exc:  # a bad message: reported, and the stream stays usable
+            self.bridge.report(describe(exc))
             self._next()
             return
         future.add_done_callback(self._done)
 
     def _done(self, future: Future[Any]) -> None:  # runs in the control thread: no ROS here
-        error = future.exception()
-        if error is not None:
-            text = error.format() if isinstance(error, CartesioError) else str(error)
-            self.bridge.report(text)
-        self._next()
+        try:
+            error = future.exception()
+            if error is not None:
+                self.bridge.report(describe(error))
+        finally:
+            self._next()
 
     def _next(self) -> None:
         with self._lock:

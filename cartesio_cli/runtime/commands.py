@@ -187,24 +187,34 @@ class Command:
     def _task_name(self) -> str | None:
         return self.task if isinstance(self.task, str) and self.task.isprintable() else None
 
-    def apply(self, loop: ControlLoop) -> Any:
-        """Run the call on the loop's current controller; raises :class:`CartesioError`."""
-        self.validate()
+    def apply(self, loop: ControlLoop, prepared: dict[str, Any] | None = None) -> Any:
+        """Run the call on the loop's current controller; raises :class:`CartesioError`.
+
+        ``prepared`` is :meth:`prepare`'s result, computed by the submitting thread (the
+        control thread then does only what needs the loop's state).
+        """
+        if prepared is None:
+            self.validate()
+            prepared = self.prepare()
         if self.task is None:
             if self.method == "reset":
                 loop.robot.update(loop.q)
                 return loop.controller.reset()
             if self.method == "set_module":
                 return loop.module(str(self.args["name"])).set_enabled(bool(self.args["enabled"]))
-            stack = self.args.get("stack")
-            problem = load_problem(stack) if stack else None
-            return loop.load_controller(str(self.args["name"]), problem).name
+            return loop.load_controller(str(self.args["name"]), prepared.get("stack")).name
         handle: Any = loop.controller.get_task(self.task)
         if not hasattr(handle, self.method):
             raise CartesioError(f"a {handle.kind} task has no '{self.method}'", task=self.task)
-        return getattr(handle, self.method)(**self._decoded_args())
+        return getattr(handle, self.method)(**prepared)
 
-    def _decoded_args(self) -> dict[str, Any]:
+    def prepare(self) -> dict[str, Any]:
+        """The arguments as the handle takes them: poses decoded, a stack file loaded.
+
+        A pure function of the command (so a replay prepares the same), done by whoever
+        submits it: the slow parts (decoding hundreds of waypoints, reading and checking a
+        stack file) never run on the control thread.
+        """
         task = self.task or ""
         args = dict(self.args)
         if "pose" in args:
@@ -215,6 +225,8 @@ class Command:
             ]
         if "twist" in args:
             args["twist"] = np.asarray(args["twist"], dtype=float)
+        if self.method == "load_controller":
+            args["stack"] = load_problem(args["stack"]) if args.get("stack") else None
         return args
 
     def to_json(self) -> str:
@@ -286,6 +298,15 @@ def _pairs(waypoints: Any, task: str) -> list[tuple[Any, Any]]:
     return [(w[0], w[1]) for w in waypoints]
 
 
+@dataclass(frozen=True)
+class Queued:
+    """A command waiting for the loop, its future and its prepared arguments."""
+
+    command: Command
+    future: Future[Any]
+    prepared: dict[str, Any]
+
+
 class CommandQueue:
     """Bounded, thread-safe hand-off of commands to the control loop.
 
@@ -294,21 +315,23 @@ class CommandQueue:
     """
 
     def __init__(self, maxsize: int = 1024) -> None:
-        self._queue: queue.Queue[tuple[Command, Future[Any]]] = queue.Queue(maxsize)
+        self._queue: queue.Queue[Queued] = queue.Queue(maxsize)
 
     def submit(self, command: Command) -> Future[Any]:
-        """Queue a command (validated now); raises if the queue is full."""
+        """Queue a command, validated and prepared now; raises if it is malformed, or if the
+        queue is full."""
         command.validate()
+        prepared = command.prepare()
         future: Future[Any] = Future()
         try:
-            self._queue.put_nowait((command, future))
+            self._queue.put_nowait(Queued(command, future, prepared))
         except queue.Full:
             raise CartesioError("the controller's command queue is full: retry later") from None
         return future
 
-    def drain(self, limit: int = 256) -> list[tuple[Command, Future[Any]]]:
+    def drain(self, limit: int = 256) -> list[Queued]:
         """Every queued command (at most ``limit``), oldest first, without blocking."""
-        items: list[tuple[Command, Future[Any]]] = []
+        items: list[Queued] = []
         while len(items) < limit:
             try:
                 items.append(self._queue.get_nowait())

@@ -149,7 +149,7 @@ class ControlLoop:
                 self.faults.record(f"feedback module '{module.name}'", exc)
                 self.failed_modules.add(module.name)
 
-    def execute(self, command: Command) -> Any:
+    def execute(self, command: Command, prepared: dict[str, Any] | None = None) -> Any:
         """Apply a command now, in the calling thread, and tell the command listeners.
 
         Only for the thread that drives the loop (offline runs, behaviours in-process);
@@ -158,7 +158,7 @@ class ControlLoop:
         error: str | None = None
         try:
             self.robot.update(self.q)
-            return command.apply(self)
+            return command.apply(self, prepared)
         except CartesioError as exc:
             error = exc.format()
             raise
@@ -170,11 +170,12 @@ class ControlLoop:
                 listener(self.time, command, error)
 
     def _apply_commands(self) -> None:
-        for command, future in self.commands.drain():
+        for item in self.commands.drain():
+            future = item.future
             if not future.set_running_or_notify_cancel():
                 continue  # its caller gave up waiting before the loop got to it
             try:
-                value = self.execute(command)
+                value = self.execute(item.command, item.prepared)
             except CartesioError as exc:
                 future.set_exception(exc)
                 continue
