@@ -48,7 +48,6 @@ from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.ros.cli import ros_app
 from cartesio_cli.runtime.loop import RunStats
 from cartesio_cli.session import RobotSource, Session
-from cartesio_cli.stack.loader import load_problem
 from cartesio_cli.stack.problem import Problem
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.cartesian import CartesianTask
@@ -131,12 +130,24 @@ def check(
     floating_base: FloatingOpt = False,
     home: HomeOpt = None,
 ) -> None:
-    """Validate a stack against its robot and print its hierarchy."""
-    problem = load_problem(stack)
-    _print_warnings(problem)
-    model = RobotModel(_source(robot, urdf, srdf, floating_base, home).config(problem))
-    controller = IkController(model, problem)
-    console.print(_hierarchy(problem, model, controller))
+    """Validate a stack against its robot and print its hierarchy.
+
+    The same validation as ``run`` (it builds the same session, on the kinematic backend),
+    plus the stack's MuJoCo scene objects when MuJoCo is installed.
+    """
+    session = Session.build(stack, _source(robot, urdf, srdf, floating_base, home))
+    _print_warnings(session.problem)
+    try:
+        from cartesio_cli.backends.mujoco_scene import scene_objects_from_list
+    except ImportError:
+        err_console.print("note: MuJoCo is not installed: the scene objects were not checked")
+    else:
+        objects = list(session.robot.config.scene) + list(session.problem.scene)
+        try:
+            scene_objects_from_list(objects)
+        except ValueError as exc:
+            raise CartesioError(f"scene: {exc}", file=session.problem.source, key="scene") from None
+    console.print(_hierarchy(session.problem, session.robot, session.controller))
     console.print("[green]stack is valid[/]")
 
 

@@ -38,6 +38,11 @@ MAX_WAYPOINT_TIME = 3600.0
 #: Largest JSON command (bytes) and its deepest nesting.
 MAX_JSON_BYTES = 256 * 1024
 MAX_JSON_DEPTH = 16
+#: A task's lambda is the fraction of its error corrected in one control period: above 1 the
+#: velocity-level IK overshoots.
+LAMBDA_MAX = 1.0
+#: Largest soft-priority weight.
+MAX_WEIGHT = 1e6
 #: Tolerance on a quaternion's norm.
 UNIT_TOLERANCE = 1e-3
 

@@ -38,6 +38,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from cartesio_cli.validation import quote
+
 __all__ = [
     "FREE_JOINT_NAME",
     "HOME_KEY",
@@ -94,7 +96,7 @@ ERD_ROBOTS_PREFIX = "cmeel.prefix/share/example-robot-data/robots/"
 
 
 def _fail(key: str, expected: str, value: object) -> ValueError:
-    return ValueError(f"mujoco option '{key}': expected {expected}, got {value!r}")
+    return ValueError(f"mujoco option '{key}': expected {expected}, got {quote(value)}")
 
 
 def _as_float(key: str, value: object, positive: bool = False) -> float:
@@ -599,7 +601,7 @@ def resolve_package_uri(uri: str, urdf_path: Path) -> str:
     for package_dir in candidates:
         if (package_dir / rest).exists():
             return str(package_dir / rest)
-    raise ValueError(f"cannot resolve {uri!r} referenced by {urdf_path}")
+    raise ValueError(f"cannot resolve {quote(uri)} referenced by {urdf_path}")
 
 
 def _prepare_urdf(urdf_path: Path, visual_meshes: bool) -> tuple[str, ET.Element]:

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from cartesio_cli.backends.base import RobotState
 from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.validation import quote
 
 if TYPE_CHECKING:
     from cartesio_cli.interface.base import CartesianInterface
@@ -39,7 +40,7 @@ def build_modules(
         kind = options.pop("type", None)
         if kind not in kinds:
             raise CartesioError(
-                f"feedback[{i}]: unknown module type {kind!r}",
+                f"feedback[{i}]: unknown module type {quote(kind)}",
                 file=str(source) if source else None,
                 key="feedback",
                 suggestions=close_matches(str(kind), kinds),

@@ -52,9 +52,8 @@ class TaskState(StrEnum):
 
 DEFAULT_VELOCITY_TTL = 0.1
 CONTROL_MODES = tuple(m.value for m in ControlMode)
-#: lambda is the fraction of the error corrected in one control period: above 1 overshoots.
-LAMBDA_MAX = 1.0
-MAX_WEIGHT = 1e6
+LAMBDA_MAX = rules.LAMBDA_MAX
+MAX_WEIGHT = rules.MAX_WEIGHT
 #: Physical ranges of the reference limits, (linear, angular): m/s, m/s², m/s³; rad/s...
 LIMIT_RANGES = {
     "velocity": ((1e-4, 10.0), (1e-4, 50.0)),

@@ -18,8 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record import topics
 from cartesio_cli.record.bag import Bag, recording_metadata
@@ -30,6 +28,7 @@ from cartesio_cli.runtime.commands import Command
 from cartesio_cli.session import RobotSource, Session
 from cartesio_cli.stack.loader import load_problem
 from cartesio_cli.stack.problem import Problem
+from cartesio_cli.yamlfile import load_yaml
 
 
 @dataclass
@@ -41,7 +40,7 @@ class _TextRobotSource(RobotSource):
     origin: Path | None = None
 
     def config(self, problem: Problem | None = None) -> RobotConfig:
-        data = yaml.safe_load(self.text)
+        data = load_yaml(self.text, self.origin)
         if not isinstance(data, dict):
             raise CartesioError("the recorded robot file is not a mapping", file=self.origin)
         return RobotConfig.from_dict(data, base_dir=self.base, source=self.origin)

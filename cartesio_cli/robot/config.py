@@ -24,11 +24,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.robot.resources import resolve_uri
 from cartesio_cli.textfiles import read_text
+from cartesio_cli.validation import quote
+from cartesio_cli.yamlfile import load_yaml
 
 _KNOWN_KEYS = {
     "name",
@@ -76,7 +76,9 @@ def _parse_frames(value: dict[str, Any], source: Path | None) -> dict[str, Extra
                 and len(v) == 3
                 and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
             ):
-                raise CartesioError(f"{part}: expected 3 numbers, got {v!r}", key=key, file=source)
+                raise CartesioError(
+                    f"{part}: expected 3 numbers, got {quote(v)}", key=key, file=source
+                )
             vectors.append((float(v[0]), float(v[1]), float(v[2])))
         frames[str(name)] = ExtraFrame(str(spec["parent"]), vectors[0], vectors[1])
     return frames
@@ -109,13 +111,7 @@ class RobotConfig:
     def load(cls, path: str | Path) -> RobotConfig:
         """Read and validate a robot YAML file."""
         path = Path(path)
-        text = read_text(path, "robot file")
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = mark.line + 1 if mark is not None else None
-            raise CartesioError(f"invalid YAML: {exc}", file=path, line=line) from None
+        data = load_yaml(read_text(path, "robot file", 256 * 1024), path)
         if not isinstance(data, dict):
             raise CartesioError("a robot file must be a mapping of keys", file=path)
         return cls.from_dict(data, base_dir=path.parent, source=path)
@@ -147,7 +143,7 @@ class RobotConfig:
             value = data.get(key, default)
             if value is not None and not isinstance(value, kind):
                 raise CartesioError(
-                    f"expected {_kind_name(kind)}, got {value!r}", key=key, file=source
+                    f"expected {_kind_name(kind)}, got {quote(value)}", key=key, file=source
                 )
             return value
 
@@ -155,7 +151,7 @@ class RobotConfig:
         for joint, pair in (typed("position_limits", dict, {}) or {}).items():
             if not (isinstance(pair, list | tuple) and len(pair) == 2 and pair[0] <= pair[1]):
                 raise CartesioError(
-                    f"joint '{joint}': expected [min, max] with min <= max, got {pair!r}",
+                    f"joint '{joint}': expected [min, max] with min <= max, got {quote(pair)}",
                     key="position_limits",
                     file=source,
                 )

@@ -28,6 +28,7 @@ from cartesio_cli.cli_options import (
 )
 from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.yamlfile import load_yaml
 
 ros_app = typer.Typer(
     help="Inspect a running cartesio ROS 2 server (list, echo, call).",
@@ -178,9 +179,9 @@ def call(
     from cartesio_cli.ros.transport import wait_future
 
     try:
-        data = yaml.safe_load(request)
-    except yaml.YAMLError as exc:
-        raise CartesioError(f"the request is not YAML/JSON: {exc}") from None
+        data = load_yaml(request)
+    except CartesioError as exc:
+        raise CartesioError(f"the request is not YAML/JSON: {exc.message}") from None
     start = time.monotonic()
     with _node(domain_id, subnet) as ros:
         node = ros.node

@@ -7,11 +7,8 @@ are checked against the robot when the controller builds the tasks.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 from typing import Any
-
-import yaml
 
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.stack.problem import (
@@ -23,6 +20,8 @@ from cartesio_cli.stack.problem import (
     TaskSpec,
 )
 from cartesio_cli.textfiles import read_text
+from cartesio_cli.validation import LAMBDA_MAX, MAX_WEIGHT, quote, ros_token
+from cartesio_cli.yamlfile import load_yaml
 
 COMMON_KEYS = {
     "type", "name", "active", "lambda", "lambda2", "weight", "indices", "remove_indices",
@@ -61,46 +60,11 @@ TOP_LEVEL_KEYS = {
     "feedback",
 }  # fmt: skip
 SUPPORTED_BACK_ENDS = ("piqp", "daqp")
+#: Fastest joint velocity limit a stack may set (rad/s, m/s): a wheel at 100 rad/s is fast.
+MAX_JOINT_VELOCITY = 1e3
+#: Largest stack file (bytes): shipped stacks are ~5 kB.
+MAX_STACK_BYTES = 256 * 1024
 SUPPORTED_FRONT_ENDS = ("ihqp",)
-
-
-class _LineDict(dict[str, Any]):
-    """A YAML mapping that remembers the line of itself and of each key."""
-
-    line: int = 0
-    lines: dict[str, int]
-
-
-class _LineLoader(yaml.SafeLoader):
-    pass
-
-
-def _construct_mapping(loader: _LineLoader, node: yaml.MappingNode) -> _LineDict:
-    loader.flatten_mapping(node)
-    mapping = _LineDict({str(k): v for k, v in loader.construct_mapping(node, deep=True).items()})
-    mapping.line = node.start_mark.line + 1
-    mapping.lines = {str(k.value): k.start_mark.line + 1 for k, _ in node.value}
-    return mapping
-
-
-# YAML 1.2 floats (``1e-5``, which YAML 1.1 reads as a string), as users write them.
-_LineLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+][0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
-)
-
-_LineLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-    _construct_mapping,
-)
 
 
 def load_problem(path: str | Path) -> Problem:
@@ -109,15 +73,7 @@ def load_problem(path: str | Path) -> Problem:
     Raises :class:`CartesioError` naming the file, line, task and key for anything wrong.
     """
     path = Path(path)
-    text = read_text(path, "stack file")
-    try:
-        data = yaml.load(text, Loader=_LineLoader)  # noqa: S506 - safe loader subclass
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise CartesioError(
-            f"YAML syntax error: {problem}", file=path, line=mark.line + 1 if mark else None
-        ) from None
+    data = load_yaml(read_text(path, "stack file", MAX_STACK_BYTES), path)
     return problem_from_dict(data, path)
 
 
@@ -139,7 +95,7 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
 
     def spec(label: Any, where: str) -> TaskSpec:
         if not isinstance(label, str):
-            raise fail(f"expected a task label, got {label!r}", where)
+            raise fail(f"expected a task label, got {quote(label)}", where)
         if label not in specs:
             if label not in data or label in TOP_LEVEL_KEYS:
                 candidates = [k for k in data if k not in TOP_LEVEL_KEYS]
@@ -169,6 +125,12 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
 
     constraints = [spec(c, "constraints") for c in _label_list(data, "constraints", fail)]
     regularization = [spec(r, "regularization") for r in _label_list(data, "regularization", fail)]
+    stacked = {t.label for lv in levels for t in lv.tasks}
+    for key, listed in (("constraints", constraints), ("regularization", regularization)):
+        _check_no_duplicates([t.label for t in listed], lambda m, k=key: fail(m, k))
+        for t in listed:
+            if t.label in stacked:
+                raise fail(f"task '{t.label}' is both in the stack and under '{key}'", key)
     used = set(specs)
     for t in list(specs.values()):
         if t.type == "Subtask":
@@ -177,21 +139,24 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
             if parent.type not in TASK_TYPES or parent.type == "Subtask":
                 raise t.error(f"'{t.subtask_of}' is a {parent.type}, not a task", "task")
     subtask_parents = [s for label, s in specs.items() if label not in used]
+    _check_names(list(specs.values()))
 
     options = _parse_solver_options(data.get("solver_options"), fail, warnings)
     robot = data.get("robot")
     if robot is not None and not isinstance(robot, str):
-        raise fail(f"expected a path to a robot file, got {robot!r}", "robot")
+        raise fail(f"expected a path to a robot file, got {quote(robot)}", "robot")
     targets = data.get("targets", {}) or {}
     if not isinstance(targets, dict):
         raise fail("expected a mapping task -> target", "targets")
-    for label in targets:
+    for label, target in targets.items():
         if label not in specs:
             raise fail(
-                f"target for unknown task '{label}'",
+                f"target for unknown task {quote(label)}",
                 "targets",
                 suggestions=close_matches(str(label), list(specs)),
             )
+        if not isinstance(target, dict):
+            raise fail(f"target of '{label}': expected a mapping, got {quote(target)}", "targets")
     scene = data.get("scene", []) or []
     if not isinstance(scene, list) or not all(isinstance(o, dict) for o in scene):
         raise fail("expected a list of objects (mappings with name, type, size, ...)", "scene")
@@ -225,6 +190,22 @@ def _label_list(data: dict[str, Any], key: str, fail: Any) -> list[Any]:
     if not isinstance(value, list):
         raise fail("expected a list of task labels", key)
     return value
+
+
+def _check_names(specs: list[TaskSpec]) -> None:
+    """Every task's name is a valid ROS 2 name token and no two tasks share one."""
+    owners: dict[str, str] = {}
+    for t in specs:
+        for label, what in ((t.label, "label"), (t.name, "name")):
+            try:
+                ros_token(label, f"a task {what}")
+            except CartesioError as exc:
+                raise t.error(exc.message, "name" if what == "name" else None) from None
+        if t.name in owners and owners[t.name] != t.label:
+            raise t.error(f"name '{t.name}' is also task '{owners[t.name]}''s name", "name")
+        owners[t.name] = t.label
+        if t.label in owners and owners[t.label] != t.label:
+            raise t.error(f"label '{t.label}' is task '{owners[t.label]}''s name", "name")
 
 
 def _check_no_duplicates(labels: list[str], fail: Any) -> None:
@@ -268,9 +249,9 @@ def _parse_solver_options(raw: Any, fail: Any, warnings: list[str]) -> SolverOpt
 
 def _number(value: Any, fail: Any, minimum: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise fail(f"expected a finite number, got {value!r}")
+        raise fail(f"expected a finite number, got {quote(value)}")
     if minimum is not None and value < minimum:
-        raise fail(f"expected a number >= {minimum}, got {value!r}")
+        raise fail(f"expected a number >= {minimum}, got {quote(value)}")
     return float(value)
 
 
@@ -280,7 +261,7 @@ def _parse_task(label: str, raw: Any, path: Path | None, warnings: list[str]) ->
     lines = dict(getattr(raw, "lines", {}))
     probe = TaskSpec(label=label, type="?", file=path, line=line, lines=lines)
     if not isinstance(raw, dict):
-        raise probe.error(f"a task definition must be a mapping, got {raw!r}")
+        raise probe.error(f"a task definition must be a mapping, got {quote(raw)}")
     if "type" not in raw:
         raise probe.error("missing required key", "type")
     kind = raw["type"]
@@ -316,18 +297,24 @@ def _parse_task(label: str, raw: Any, path: Path | None, warnings: list[str]) ->
 
     def check(key: str, ok: bool, expected: str) -> Any:
         if not ok:
-            raise spec.error(f"expected {expected}, got {raw[key]!r}", key)
+            raise spec.error(f"expected {expected}, got {quote(raw[key])}", key)
         return raw[key]
 
     def num(key: str, minimum: float | None = None) -> float:
         return _number(raw[key], lambda m: spec.error(m, key), minimum)
 
     if "name" in raw:
-        spec.name = str(check("name", isinstance(raw["name"], str), "a string"))
+        spec.name = str(check("name", isinstance(raw["name"], str) and bool(raw["name"]), "a name"))
     if "active" in raw:
         spec.active = check("active", isinstance(raw["active"], bool), "true or false")
     if "lambda" in raw:
         spec.lambda_ = num("lambda", minimum=0.0)
+        if spec.lambda_ > LAMBDA_MAX:
+            raise spec.error(
+                f"expected a number in [0, {LAMBDA_MAX:g}] (the fraction of the error corrected "
+                f"per control period), got {quote(raw['lambda'])}",
+                "lambda",
+            )
     if "weight" in raw:
         spec.weight = _parse_weight(spec, raw["weight"])
     for key in ("indices", "remove_indices"):
@@ -359,7 +346,7 @@ def _parse_task(label: str, raw: Any, path: Path | None, warnings: list[str]) ->
         spec.bound_scaling = num("bound_scaling", minimum=0.0)
         if spec.bound_scaling > 1.0:
             raise spec.error(
-                f"expected a number in [0, 1], got {raw['bound_scaling']!r}", "bound_scaling"
+                f"expected a number in [0, 1], got {quote(raw['bound_scaling'])}", "bound_scaling"
             )
     if "limits" in raw:
         spec.limits = _parse_limits(spec, raw["limits"])
@@ -377,7 +364,10 @@ def _parse_task(label: str, raw: Any, path: Path | None, warnings: list[str]) ->
 def _parse_weight(spec: TaskSpec, value: Any) -> float | list[float] | dict[str, float]:
     def ok_number(x: Any) -> bool:
         return (
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
+            isinstance(x, int | float)
+            and not isinstance(x, bool)
+            and math.isfinite(x)
+            and 0 <= x <= MAX_WEIGHT
         )
 
     if ok_number(value):
@@ -389,21 +379,29 @@ def _parse_weight(spec: TaskSpec, value: Any) -> float | list[float] | dict[str,
             raise spec.error("a joint -> weight map is only allowed for Postural tasks", "weight")
         return {str(k): float(v) for k, v in value.items()}
     raise spec.error(
-        f"expected a non-negative number, a list of them or (Postural) a joint map, got {value!r}",
+        "expected a non-negative number, a list of them or (Postural) a joint map, "
+        f"got {quote(value)}",
         "weight",
     )
 
 
 def _parse_limits(spec: TaskSpec, value: Any) -> Any:
+    def positive(x: Any) -> bool:
+        real = isinstance(x, int | float) and not isinstance(x, bool)
+        return real and math.isfinite(x) and 0 < x <= MAX_JOINT_VELOCITY
+
+    def finite(x: Any) -> bool:
+        return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
     if spec.type == "VelocityLimits":
-        if isinstance(value, int | float) and not isinstance(value, bool) and value > 0:
+        if positive(value):
             return float(value)
-        if isinstance(value, dict) and all(
-            isinstance(v, int | float) and not isinstance(v, bool) and v > 0 for v in value.values()
-        ):
+        if isinstance(value, dict) and all(positive(v) for v in value.values()):
             return {str(k): float(v) for k, v in value.items()}
         raise spec.error(
-            f"expected a positive number or a joint -> limit map, got {value!r}", "limits"
+            f"expected a finite positive number (rad/s or m/s, at most {MAX_JOINT_VELOCITY:g}) "
+            f"or a joint -> limit map, got {quote(value)}",
+            "limits",
         )
     if spec.type == "JointLimits":
         if isinstance(value, dict):
@@ -412,14 +410,14 @@ def _parse_limits(spec: TaskSpec, value: Any) -> Any:
                 if not (
                     isinstance(pair, list)
                     and len(pair) == 2
-                    and all(isinstance(x, int | float) for x in pair)
+                    and all(finite(x) for x in pair)
                     and pair[0] <= pair[1]
                 ):
                     raise spec.error(
-                        f"joint '{joint}': expected [min, max] with min <= max, got {pair!r}",
+                        f"joint '{joint}': expected [min, max] with min <= max, got {quote(pair)}",
                         "limits",
                     )
                 out[str(joint)] = (float(pair[0]), float(pair[1]))
             return out
-        raise spec.error(f"expected a joint -> [min, max] map, got {value!r}", "limits")
+        raise spec.error(f"expected a joint -> [min, max] map, got {quote(value)}", "limits")
     raise spec.error(f"a {spec.type} task takes no 'limits'", "limits")

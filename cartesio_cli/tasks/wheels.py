@@ -34,6 +34,7 @@ import numpy as np
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.tasks.base import Task
+from cartesio_cli.validation import quote
 
 __all__ = [
     "ROLLING_KEYS",
@@ -87,7 +88,9 @@ def _unit_normal(spec: TaskSpec, value: Any) -> tuple[float, float, float]:
     )
     norm = float(np.linalg.norm(value)) if ok else 0.0
     if not ok or not math.isfinite(norm) or norm < 1e-9:
-        raise spec.error(f"expected a non-zero 3-vector, got {value!r}", "contact_plane_normal")
+        raise spec.error(
+            f"expected a non-zero 3-vector, got {quote(value)}", "contact_plane_normal"
+        )
     n = np.asarray(value, dtype=float) / norm
     return (float(n[0]), float(n[1]), float(n[2]))
 
@@ -95,9 +98,9 @@ def _unit_normal(spec: TaskSpec, value: Any) -> tuple[float, float, float]:
 def _positive(spec: TaskSpec, raw: Mapping[str, Any], key: str, default: float) -> float:
     value = raw.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise spec.error(f"expected a positive number, got {value!r}", key)
+        raise spec.error(f"expected a positive number, got {quote(value)}", key)
     if not math.isfinite(value):
-        raise spec.error(f"expected a finite number, got {value!r}", key)
+        raise spec.error(f"expected a finite number, got {quote(value)}", key)
     return float(value)
 
 
@@ -125,7 +128,7 @@ class WheelRollingParams:
             raise spec.error("a WheelRolling task needs 'wheel_radius' (metres)", "wheel_radius")
         include_z = raw.get("include_z_axis", False)
         if not isinstance(include_z, bool):
-            raise spec.error(f"expected true or false, got {include_z!r}", "include_z_axis")
+            raise spec.error(f"expected true or false, got {quote(include_z)}", "include_z_axis")
         return cls(
             wheel_name=_wheel_name(spec, raw),
             wheel_radius=_positive(spec, raw, "wheel_radius", 0.0),
@@ -162,15 +165,17 @@ class SteeringParams:
                 and all(isinstance(x, int | float) for x in pair)
                 and pair[0] <= pair[1]
             ):
-                raise spec.error(f"expected [low, high], got {pair!r}", "hysteresis_comparator")
+                raise spec.error(
+                    f"expected [low, high], got {quote(pair)}", "hysteresis_comparator"
+                )
             hysteresis = float(pair[1] - pair[0])
         if isinstance(hysteresis, bool) or not isinstance(hysteresis, int | float):
-            raise spec.error(f"expected a number >= 0, got {hysteresis!r}", "hysteresis")
+            raise spec.error(f"expected a number >= 0, got {quote(hysteresis)}", "hysteresis")
         if not 0 <= hysteresis < math.pi:
-            raise spec.error(f"expected a number in [0, pi), got {hysteresis!r}", "hysteresis")
+            raise spec.error(f"expected a number in [0, pi), got {quote(hysteresis)}", "hysteresis")
         deadzone = raw.get("deadzone", 0.01)
         if isinstance(deadzone, bool) or not isinstance(deadzone, int | float) or deadzone < 0:
-            raise spec.error(f"expected a number >= 0 (m/s), got {deadzone!r}", "deadzone")
+            raise spec.error(f"expected a number >= 0 (m/s), got {quote(deadzone)}", "deadzone")
         return cls(
             wheel_name=_wheel_name(spec, raw),
             max_steering_speed=_positive(spec, raw, "max_steering_speed", 3.0),
