@@ -6,9 +6,16 @@ import difflib
 from collections.abc import Iterable
 from pathlib import Path
 
+#: Longest name worth looking for misspellings of (a longer one is not a typo).
+MAX_SUGGESTED_NAME = 100
+#: Longest message printed (a last resort: rules quote inputs short themselves).
+MAX_MESSAGE = 2000
+
 
 def close_matches(name: str, candidates: Iterable[str], n: int = 3) -> list[str]:
     """Names among ``candidates`` that look like a misspelling of ``name``."""
+    if not isinstance(name, str) or len(name) > MAX_SUGGESTED_NAME:
+        return []
     return difflib.get_close_matches(name, list(candidates), n=n, cutoff=0.6)
 
 
@@ -51,7 +58,8 @@ class CartesioError(Exception):
         if self.suggestions:
             text += " (did you mean " + " or ".join(f"'{s}'" for s in self.suggestions) + "?)"
         prefix = ": ".join(p for p in (" ".join(where), ", ".join(context)) if p)
-        return f"{prefix}: {text}" if prefix else text
+        full = f"{prefix}: {text}" if prefix else text
+        return full if len(full) <= MAX_MESSAGE else full[:MAX_MESSAGE] + "..."
 
     def located(self, *, file: str | Path | None = None, line: int | None = None) -> CartesioError:
         """A copy of this error with the file (and line) filled in when missing."""

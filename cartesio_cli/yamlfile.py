@@ -134,8 +134,9 @@ def _check_flow_depth(text: str, path: str | Path | None) -> None:
 def load_yaml(text: str, path: str | Path | None = None) -> Any:
     """The data of one YAML document (mappings as :class:`LineDict`), or a clear error."""
     _check_flow_depth(text, path)
-    loader = _Loader(_TAB_AFTER_KEY.sub(r"\1 ", text))
+    loader: _Loader | None = None
     try:
+        loader = _Loader(_TAB_AFTER_KEY.sub(r"\1 ", text))  # its reader checks the characters
         node = loader.get_single_node()
         if node is None:
             return None
@@ -152,4 +153,5 @@ def load_yaml(text: str, path: str | Path | None = None) -> Any:
     except RecursionError:
         raise CartesioError(f"YAML nested deeper than {MAX_DEPTH} levels", file=path) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()

@@ -23,7 +23,7 @@ from conftest import ROOT
 
 from cartesio_cli.cli import app
 
-DOMAIN_ID = 87
+DOMAIN_ID = 230  # apart from the ROS tests' ranges (1-100, 101-200)
 #: Valid values of positional arguments, by parameter name (so one bad option is the culprit).
 VALID_ARGS = {
     "stack": str(ROOT / "stacks" / "panda.yaml"),

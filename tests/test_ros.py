@@ -13,9 +13,8 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
-from conftest import ROOT
 
 from cartesio_cli.ros.env import ros_available
 
@@ -34,6 +32,18 @@ if _MISSING is not None:
 from cartesio_msgs.srv import LoadController, SetBaseLink, SetControlMode  # noqa: E402
 from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
+from ros_harness import (  # noqa: E402
+    PANDA_STACK,
+    Topic,
+    call_service,
+    connected,
+    home,
+    pose_stamped,
+    ros_env,
+    server_process,
+    use_ros_env,
+    wait_for,
+)
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
@@ -41,165 +51,29 @@ from tf2_msgs.msg import TFMessage  # noqa: E402
 
 from cartesio_cli.errors import CartesioError  # noqa: E402
 from cartesio_cli.ros import RosClient  # noqa: E402
-from cartesio_cli.ros.client import RosTaskProxy  # noqa: E402
 from cartesio_cli.ros.transport import wait_future  # noqa: E402
 from cartesio_cli.runtime.commands import Command  # noqa: E402
 
-STACK = {
-    "robot": str(ROOT / "robots" / "panda.yaml"),
-    "stack": [["Hand"], ["Postural"]],
-    "constraints": ["JointLimits", "VelocityLimits"],
-    "Hand": {"type": "Cartesian", "distal_link": "panda_hand_tcp", "lambda": 0.1},
-    "Postural": {"type": "Postural", "lambda": 0.02},
-    "JointLimits": {"type": "JointLimits"},
-    "VelocityLimits": {"type": "VelocityLimits"},
-}
 DOMAIN_ID = 1 + os.getpid() % 100
-SERVER_LIFETIME = 240.0  # s; the fixture stops it long before
-
-
-def ros_env(log_dir: Path) -> dict[str, str]:
-    """The whole environment, with this run's network hygiene."""
-    env = dict(os.environ)
-    env.update(
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        ROS_DOMAIN_ID=str(DOMAIN_ID),
-        ROS_LOG_DIR=str(log_dir),
-    )
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
 
 
 @pytest.fixture(scope="module")
 def ros_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     folder = tmp_path_factory.mktemp("ros")
-    for key, value in ros_env(folder / "log").items():
-        if key.startswith("ROS_"):
-            os.environ[key] = value
+    use_ros_env(folder, DOMAIN_ID)
     yield folder
 
 
 @pytest.fixture(scope="module")
 def server(ros_dir: Path) -> Iterator[subprocess.Popen[str]]:
-    stack = ros_dir / "panda_ros.yaml"
-    stack.write_text(yaml.safe_dump(STACK))
-    command = [sys.executable, "-m", "cartesio_cli.ros.server", str(stack), "--rate", "1000"]
-    command += ["--duration", str(SERVER_LIFETIME), "--domain-id", str(DOMAIN_ID)]
-    process = subprocess.Popen(
-        command,
-        env=ros_env(ros_dir / "log"),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    lines: list[str] = []
-    ready = threading.Event()
-
-    def read() -> None:
-        assert process.stdout is not None
-        for line in process.stdout:
-            lines.append(line)
-            if "server ready" in line:
-                ready.set()
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    try:
-        if not ready.wait(90):
-            pytest.fail("the ROS server did not start:\n" + "".join(lines))
+    with server_process(ros_dir, DOMAIN_ID) as (process, _lines):
         yield process
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)  # a clean shutdown, like Ctrl-C
-            try:
-                process.wait(20)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(5)
-        reader.join(5)
-    output = "".join(lines)
-    assert process.returncode == 0, output
-    assert "timing:" in output, output
 
 
 @pytest.fixture(scope="module")
 def client(server: subprocess.Popen[str]) -> Iterator[RosClient]:
-    with RosClient(domain_id=DOMAIN_ID, timeout=10.0, connect_timeout=30.0) as c:
+    with connected(DOMAIN_ID) as c:
         yield c
-
-
-# ---------------------------------------------------------------------- helpers
-class Topic:
-    """Collects the messages of a topic on the client's node."""
-
-    def __init__(self, client: RosClient, msg_type: Any, name: str, qos: Any = 100) -> None:
-        self.messages: list[tuple[float, Any]] = []
-        self._lock = threading.Lock()
-        node = client.ros.node
-        self.sub = node.create_subscription(msg_type, name, self._on, qos)
-        self._node = node
-
-    def _on(self, msg: Any) -> None:
-        with self._lock:
-            self.messages.append((time.monotonic(), msg))
-
-    def wait(self, count: int = 1, timeout: float = 10.0) -> list[Any]:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self._lock:
-                if len(self.messages) >= count:
-                    return [m for _, m in self.messages]
-            time.sleep(0.01)
-        raise AssertionError(f"only {len(self.messages)} of {count} messages")
-
-    def clear(self) -> None:
-        with self._lock:
-            self.messages.clear()
-
-    def close(self) -> None:
-        self._node.destroy_subscription(self.sub)
-
-
-def call_service(client: RosClient, srv_type: Any, name: str, request: Any) -> Any:
-    service = client.ros.node.create_client(srv_type, name)
-    try:
-        assert service.wait_for_service(timeout_sec=10.0), name
-        future = service.call_async(request)
-        assert wait_future(future, 10.0), name
-        return future.result()
-    finally:
-        client.ros.node.destroy_client(service)
-
-
-def wait_for(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return condition()
-
-
-def home(client: RosClient) -> RosTaskProxy:
-    """The Hand task back in position mode, active, in the world, at rest."""
-    hand = client.get_task("Hand")
-    if hand.get_base_link() != "world":
-        hand.set_base_link("world")
-    if not hand.get_active():
-        hand.set_active(True)
-    hand.set_control_mode("position")
-    hand.set_lambda(0.1)
-    assert hand.wait_reach(10.0)
-    return hand
-
-
-def pose_stamped(pose: pin.SE3) -> PoseStamped:
-    q = pin.Quaternion(pose.rotation)
-    msg = PoseStamped()
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = pose.translation.tolist()
-    o = msg.pose.orientation
-    o.x, o.y, o.z, o.w = q.x, q.y, q.z, q.w
-    return msg
 
 
 # ---------------------------------------------------------------------- tests
@@ -514,7 +388,7 @@ def test_malformed_input_is_rejected_and_the_server_keeps_running(client: RosCli
 
 
 def test_the_cli_lists_echoes_and_calls(client: RosClient, ros_dir: Path) -> None:
-    env = ros_env(ros_dir / "log")
+    env = ros_env(ros_dir / "log", DOMAIN_ID)
     run = lambda *args: subprocess.run(  # noqa: E731
         [sys.executable, "-m", "cartesio_cli.ros.cli", *args],
         env=env,
@@ -570,8 +444,8 @@ def test_a_reach_goal_can_be_canceled(client: RosClient) -> None:
 
 def test_the_server_shuts_down_cleanly_on_sigterm(ros_dir: Path) -> None:
     stack = ros_dir / "panda_sigterm.yaml"
-    stack.write_text(yaml.safe_dump(STACK))
-    env = ros_env(ros_dir / "log")
+    stack.write_text(yaml.safe_dump(PANDA_STACK))
+    env = ros_env(ros_dir / "log", DOMAIN_ID)
     env["ROS_DOMAIN_ID"] = str(1 + (DOMAIN_ID + 50) % 100)  # not the main server's graph
     process = subprocess.Popen(
         [sys.executable, "-m", "cartesio_cli.ros.server", str(stack), "--duration", "120"],

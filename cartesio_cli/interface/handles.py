@@ -155,6 +155,7 @@ class ReferenceHandle(TaskHandle):
         self._trajectory: WaypointTrajectory | None = None
         self._plan: Future[WaypointTrajectory] | None = None  # waypoints being planned
         self._plan_start = 0.0  # when their motion begins
+        self._trajectory_delay = 0.0  # how late the current trajectory started (a late plan)
         self._twist_command = np.zeros(6)
         self._twist_frame: str | None = None
         self._twist_time = -math.inf
@@ -235,6 +236,7 @@ class ReferenceHandle(TaskHandle):
         )
         self._cancel_plan()
         if count == 1:
+            self._trajectory_delay = 0.0
             self._trajectory = plan()
             self._target = None
             self._moving = True
@@ -255,18 +257,29 @@ class ReferenceHandle(TaskHandle):
 
     def _take_plan(self, time: float) -> bool:
         """At its start, the pending plan becomes the trajectory (True); False while waiting,
-        and when the plan was refused (the task then holds)."""
+        and when the plan was refused (the task then holds).
+
+        A plan not ready at its start is never waited for: the task holds until it is, and
+        the motion starts that much later (a fault: the machine planned slower than
+        :func:`planning_delay` assumes).
+        """
         assert self._plan is not None
-        if time + 1e-12 < self._plan_start:
+        if time + 1e-12 < self._plan_start or not self._plan.done():
             return False
         future, self._plan = self._plan, None
-        if not future.done():  # a machine far slower than planning_delay assumes
-            self._ci.faults.record(f"task '{self.name}'", TimeoutError("waypoint plan late"))
         try:
             self._trajectory = future.result()
         except (CancelledError, CartesioError):
             self._moving = False  # the command's future says why; the task holds
             return False
+        self._trajectory_delay = (
+            max(0.0, round((time - self._plan_start) / self._ci.dt)) * self._ci.dt
+        )
+        if self._trajectory_delay > 0:
+            late = TimeoutError(
+                f"waypoint plan late: the motion starts {self._trajectory_delay * 1e3:.0f} ms late"
+            )
+            self._ci.faults.record(f"task '{self.name}'", late)
         return True
 
     def set_velocity_reference(self, twist: Sequence[float], frame: str | None = None) -> None:
@@ -413,9 +426,9 @@ class ReferenceHandle(TaskHandle):
         if self._plan is not None and not self._take_plan(time):
             return  # holding until the waypoints' motion begins (the filter is at rest)
         if self._trajectory is not None:
-            pose, twist = self._trajectory.sample(time)
+            pose, twist = self._trajectory.sample(time - self._trajectory_delay)
             self._write_reference(pose, twist)
-            if time >= self._trajectory.end_time:
+            if time - self._trajectory_delay >= self._trajectory.end_time:
                 self._filter.reset(pose)
                 self._trajectory = None
                 self._moving = False

@@ -7,7 +7,8 @@ trajectory (in a worker thread when the loop runs in real time, at once offline)
 motion begins after a delay that depends only on the number of waypoints
 (:func:`planning_delay`). That keeps runs deterministic: a replay starts the same motion at
 the same tick, however fast the machine plans. A plan not ready at its start (a machine far
-slower than assumed) is waited for, and counted as a fault.
+slower than assumed) is never waited for: the motion starts when it is, and that is counted
+as a fault.
 """
 
 from __future__ import annotations
@@ -27,9 +28,12 @@ from cartesio_cli.interface.trajectory import MotionLimits, WaypointTrajectory
 
 T = TypeVar("T")
 
-#: Planning time assumed per waypoint and fixed (s): about twice what this machine needs.
-SECONDS_PER_WAYPOINT = 0.002
+#: Planning time assumed per waypoint and fixed (s): about five times what this machine needs
+#: with the loop and ROS running beside the planner.
+SECONDS_PER_WAYPOINT = 0.003
 BASE_DELAY = 0.005
+#: Samples per segment when checking a trajectory against the limits.
+LIMIT_SAMPLES = 64
 
 
 def planning_delay(waypoints: int, dt: float) -> float:
@@ -152,7 +156,7 @@ def plan_waypoints(
         trajectory = WaypointTrajectory(timed, start, start_time, limits)
     except ValueError as exc:
         raise CartesioError(str(exc), task=task) from None
-    violations = trajectory.check_limits()
+    violations = trajectory.check_limits(LIMIT_SAMPLES)
     if violations:
         raise CartesioError(
             "waypoints too fast for the task's limits: " + "; ".join(map(str, violations)),

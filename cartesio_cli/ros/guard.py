@@ -99,14 +99,23 @@ class GuardedParameterService(ParameterService):
         return _answering(super()._list_parameters_callback, request, response)
 
 
+_TYPE_CODES = {t.value for t in Parameter.Type}
+
+
 def _convert(message: Any) -> Parameter[Any]:
     rules.name(message.name, "a parameter name")
+    code = message.value.type
+    if code not in _TYPE_CODES:
+        raise CartesioError(
+            f"parameter {rules.quote(message.name)}: unknown value type code {rules.quote(code)}"
+            f" (known: {', '.join(str(c) for c in sorted(_TYPE_CODES))})"
+        )
     try:
         return Parameter.from_parameter_msg(message)
-    except Exception as exc:
+    except Exception:  # a value that does not match its type code
         raise CartesioError(
-            f"parameter {rules.quote(message.name)}: its value cannot be read "
-            f"(type code {rules.quote(message.value.type)}): {describe(exc)}"
+            f"parameter {rules.quote(message.name)}: its value does not match its type code "
+            f"{rules.quote(code)}"
         ) from None
 
 
@@ -118,7 +127,20 @@ def _set_one(node: Any, message: Any) -> Any:
 
 
 def _reason(exc: BaseException) -> str:
-    return rules.safe_text(describe(exc))
+    """Why a parameter set failed, in terms of the input (not of rclpy's exceptions)."""
+    from rclpy import exceptions as ros
+
+    if isinstance(exc, CartesioError):
+        text = exc.format()
+    elif isinstance(exc, ros.ParameterNotDeclaredException):
+        text = "no such parameter (this node has <task>.<property> ones: see list_parameters)"
+    elif isinstance(exc, ros.InvalidParameterTypeException | ros.ParameterImmutableException):
+        text = "a value of another type than the parameter's"
+    elif isinstance(exc, ros.InvalidParameterValueException | ros.InvalidParameterException):
+        text = "a value outside the parameter's range or rules"
+    else:
+        text = "the parameter could not be set"
+    return rules.safe_text(text)
 
 
 def _answering(callback: Callable[[Any, Any], Any], request: Any, response: Any) -> Any:

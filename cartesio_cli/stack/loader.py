@@ -100,7 +100,7 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
             if label not in data or label in TOP_LEVEL_KEYS:
                 candidates = [k for k in data if k not in TOP_LEVEL_KEYS]
                 raise fail(
-                    f"task '{label}' is not defined (no top-level key '{label}')",
+                    f"task {quote(label)} is not defined (no top-level key {quote(label)})",
                     where,
                     suggestions=close_matches(label, candidates),
                 )
@@ -271,7 +271,7 @@ def _parse_task(label: str, raw: Any, path: Path | None, warnings: list[str]) ->
             f" (plugin library '{raw['lib_name']}' is not available)" if "lib_name" in raw else ""
         )
         raise probe.error(
-            f"unknown task type '{kind}'{hint}",
+            f"unknown task type {quote(kind)}{hint}",
             "type",
             suggestions=close_matches(str(kind), all_types),
         )
