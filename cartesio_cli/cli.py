@@ -264,6 +264,7 @@ def run(
     """Run the stack's controller on a backend, record it, and print a summary."""
     exclusive(record=record, no_record=no_record)
     exclusive(ros=ros, web=web)
+    stack_dirs = stack_folders(stack_dir)
     session = Session.build(
         stack, _source(robot, urdf, srdf, floating_base, home), rate, backend, feedback
     )
@@ -279,9 +280,7 @@ def run(
     if ros:
         from cartesio_cli.ros.server import ServerConfig
 
-        config = ServerConfig(
-            domain_id=domain_id, subnet=subnet, stack_dirs=stack_folders(stack_dir)
-        )
+        config = ServerConfig(domain_id=domain_id, subnet=subnet, stack_dirs=stack_dirs)
         _serve_ros(session, bag, bag_storage, config, duration)
         return
     if bag is not None:

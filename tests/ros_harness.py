@@ -19,22 +19,26 @@ from pathlib import Path
 from typing import Any
 
 import pinocchio as pin
+import pytest
 import yaml
-from conftest import ROOT
-from geometry_msgs.msg import PoseStamped
+from conftest import PANDA_HAND_STACK
 
-from cartesio_cli.ros import RosClient
-from cartesio_cli.ros.client import RosTaskProxy
-from cartesio_cli.ros.transport import wait_future
+from cartesio_cli.ros.env import ros_available
+
+_MISSING = ros_available()
+if _MISSING is not None:  # every test module that imports this one is skipped
+    pytest.skip(f"ROS 2 not available: {_MISSING}", allow_module_level=True)
+
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+
+from cartesio_cli.ros import RosClient  # noqa: E402
+from cartesio_cli.ros.client import RosTaskProxy  # noqa: E402
+from cartesio_cli.ros.transport import wait_future  # noqa: E402
 
 PANDA_STACK = {
-    "robot": str(ROOT / "robots" / "panda.yaml"),
-    "stack": [["Hand"], ["Postural"]],
-    "constraints": ["JointLimits", "VelocityLimits"],
+    **PANDA_HAND_STACK,
     "Hand": {"type": "Cartesian", "distal_link": "panda_hand_tcp", "lambda": 0.1},
     "Postural": {"type": "Postural", "lambda": 0.02},
-    "JointLimits": {"type": "JointLimits"},
-    "VelocityLimits": {"type": "VelocityLimits"},
 }
 SERVER_LIFETIME = 240.0  # s; the fixtures stop it long before
 

@@ -26,23 +26,7 @@ import pinocchio as pin
 import pytest
 import yaml
 from conftest import ROOT
-
-from cartesio_cli.ros.env import ros_available
-
-_MISSING = ros_available()
-if _MISSING is not None:
-    pytest.skip(f"ROS 2 not available: {_MISSING}", allow_module_level=True)
-
-from cartesio_msgs.action import Reach  # noqa: E402
-from cartesio_msgs.msg import Heartbeat, State  # noqa: E402
-from cartesio_msgs.srv import Command as CommandSrv  # noqa: E402
-from cartesio_msgs.srv import LoadController, SetBaseLink, SetControlMode  # noqa: E402
-from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped  # noqa: E402
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-from rcl_interfaces.msg import Parameter, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
-from ros_harness import (  # noqa: E402
+from ros_harness import (  # first: it skips this module where ROS 2 is missing
     PANDA_STACK,
     Topic,
     call_service,
@@ -53,13 +37,24 @@ from ros_harness import (  # noqa: E402
     use_ros_env,
     wait_for,
 )
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from cartesio_cli.ros import RosClient  # noqa: E402
-from cartesio_cli.ros.transport import wait_future  # noqa: E402
-from cartesio_cli.runtime.commands import GLOBAL_METHODS, TASK_METHODS  # noqa: E402
+# isort: split
+from cartesio_msgs.action import Reach
+from cartesio_msgs.msg import Heartbeat, State
+from cartesio_msgs.srv import Command as CommandSrv
+from cartesio_msgs.srv import LoadController, SetBaseLink, SetControlMode
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rcl_interfaces.msg import Parameter, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+
+from cartesio_cli.ros import RosClient
+from cartesio_cli.ros.transport import wait_future
+from cartesio_cli.runtime.commands import GLOBAL_METHODS, TASK_METHODS
 
 DOMAIN_ID = 101 + os.getpid() % 100
 CAMPAIGN = int(os.environ.get("CARTESIO_CAMPAIGN", "2000"))

@@ -31,14 +31,16 @@ from cartesio_cli.stack.loader import load_problem
 MUTANTS = int(os.environ.get("CARTESIO_CAMPAIGN_STACKS", "300"))
 CHECK_SECONDS = 2.0
 CHECK_MEGABYTES = 200
-# Runs `cartesio check` and reports its peak memory (ru_maxrss, kB) on stderr's last line.
+# Runs `cartesio check` and reports its peak memory (VmHWM, kB) on stderr's last line. (Not
+# ru_maxrss: Linux carries it over exec from the forking parent, a big pytest process.)
 CHECK = """
-import resource, sys
+import sys
 from cartesio_cli.cli import main
 try:
     main()
 finally:
-    print(f"maxrss {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}", file=sys.stderr)
+    peak = [l for l in open("/proc/self/status") if l.startswith("VmHWM")][0].split()[1]
+    print(f"maxrss {peak}", file=sys.stderr)
 """
 
 

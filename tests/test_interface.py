@@ -82,7 +82,7 @@ def test_waypoints_are_reached_on_time_with_continuous_velocity() -> None:
     # The motion begins a fixed delay after the command (the same on every machine), and the
     # task holds meanwhile; waypoint times count from that start.
     delay = planning_delay(len(waypoints), DT)
-    assert delay == pytest.approx(0.011)
+    assert delay == pytest.approx(0.005 + 3 * 0.003)
     log = record(session, hand, 3200 + round(delay / DT))
     held = log["p"][: round(delay / DT) - 1]
     assert np.abs(held - start.translation).max() < 1e-9

@@ -22,17 +22,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
-
-from cartesio_cli.ros.env import ros_available
-
-_MISSING = ros_available()
-if _MISSING is not None:
-    pytest.skip(f"ROS 2 not available: {_MISSING}", allow_module_level=True)
-
-from cartesio_msgs.srv import LoadController, SetBaseLink, SetControlMode  # noqa: E402
-from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
-from ros_harness import (  # noqa: E402
+from ros_harness import (  # first: it skips this module where ROS 2 is missing
     PANDA_STACK,
     Topic,
     call_service,
@@ -44,15 +34,20 @@ from ros_harness import (  # noqa: E402
     use_ros_env,
     wait_for,
 )
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from std_srvs.srv import SetBool  # noqa: E402
-from tf2_msgs.msg import TFMessage  # noqa: E402
 
-from cartesio_cli.errors import CartesioError  # noqa: E402
-from cartesio_cli.ros import RosClient  # noqa: E402
-from cartesio_cli.ros.transport import wait_future  # noqa: E402
-from cartesio_cli.runtime.commands import Command  # noqa: E402
+# isort: split
+from cartesio_msgs.srv import LoadController, SetBaseLink, SetControlMode
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import SetBool
+from tf2_msgs.msg import TFMessage
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.ros import RosClient
+from cartesio_cli.ros.transport import wait_future
+from cartesio_cli.runtime.commands import Command
 
 DOMAIN_ID = 1 + os.getpid() % 100
 

@@ -23,6 +23,7 @@ from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.commands import Command, CommandQueue
 from cartesio_cli.solver.hqp import HqpResult
 from cartesio_cli.stack.problem import Problem
+from cartesio_cli.validation import quote
 
 
 @dataclass
@@ -163,7 +164,7 @@ class ControlLoop:
             error = exc.format()
             raise
         except Exception as exc:  # a bug in a command must not stop the robot
-            error = f"internal error: {type(exc).__name__}: {exc}"
+            error = f"internal error: {type(exc).__name__}: {quote(str(exc), 200)}"
             raise CartesioError(error, task=command.task) from exc
         finally:
             for listener in self.command_listeners:
