@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -39,19 +39,21 @@ from cartesio_cli.cli_options import (
     output_path,
     stack_folders,
 )
-from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.cli import register as register_record_commands
-from cartesio_cli.repl import repl
-from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.repl.command import repl
 from cartesio_cli.ros.cli import ros_app
-from cartesio_cli.runtime.loop import RunStats
-from cartesio_cli.session import RobotSource, Session
-from cartesio_cli.stack.problem import Problem
-from cartesio_cli.tasks.base import Task
-from cartesio_cli.tasks.cartesian import CartesianTask
-from cartesio_cli.teleop import teleop
+from cartesio_cli.stack.loader import load_problem
+from cartesio_cli.teleop.command import teleop
+
+if TYPE_CHECKING:
+    from cartesio_cli.controllers.ik import IkController
+    from cartesio_cli.robot.model import RobotModel
+    from cartesio_cli.runtime.loop import RunStats
+    from cartesio_cli.session import RobotSource, Session
+    from cartesio_cli.stack.problem import Problem
+    from cartesio_cli.tasks.base import Task
 
 app = typer.Typer(
     help="Cartesian control of redundant, floating-base robots from a YAML stack.",
@@ -72,6 +74,8 @@ def _source(
             f for f, v in (("--srdf", srdf), ("--floating-base", floating), ("--home", home)) if v
         ]
         raise CartesioError(f"{', '.join(given)} only apply with --urdf")
+    from cartesio_cli.session import RobotSource
+
     return RobotSource(robot_file=robot, urdf=urdf, srdf=srdf, floating_base=floating, home=home)
 
 
@@ -81,6 +85,8 @@ def _print_warnings(problem: Problem) -> None:
 
 
 def _describe(task: Task) -> str:
+    from cartesio_cli.tasks.cartesian import CartesianTask
+
     spec = task.spec
     parts = [f"[bold]{task.label}[/]", f"[cyan]{spec.type}[/]"]
     if isinstance(task, CartesianTask):
@@ -135,7 +141,10 @@ def check(
     The same validation as ``run`` (it builds the same session, on the kinematic backend),
     plus the stack's MuJoCo scene objects when MuJoCo is installed.
     """
-    session = Session.build(stack, _source(robot, urdf, srdf, floating_base, home))
+    problem = load_problem(stack)  # a malformed file is refused before the runtime loads
+    from cartesio_cli.session import Session
+
+    session = Session.build(problem, _source(robot, urdf, srdf, floating_base, home))
     _print_warnings(session.problem)
     try:
         from cartesio_cli.backends.mujoco_scene import scene_objects_from_list
@@ -152,6 +161,8 @@ def check(
 
 
 def _error_columns(task: Task) -> tuple[str, str]:
+    from cartesio_cli.tasks.cartesian import CartesianTask
+
     e = task.e[task.rows]
     if isinstance(task, CartesianTask):
         lin = [r for r in task.rows if r < 3]
@@ -204,6 +215,8 @@ def _pacing_summary(pacer: Any) -> None:
 
 def _simulation_summary(session: Session) -> None:
     """How closely the simulated robot follows the IK (Cartesian tasks on world frames)."""
+    from cartesio_cli.tasks.cartesian import CartesianTask
+
     sim: Any = session.backend
     table = Table(title="simulation: measured link vs IK reference")
     table.add_column("task")
@@ -265,6 +278,8 @@ def run(
     exclusive(record=record, no_record=no_record)
     exclusive(ros=ros, web=web)
     stack_dirs = stack_folders(stack_dir)
+    from cartesio_cli.session import Session
+
     session = Session.build(
         stack, _source(robot, urdf, srdf, floating_base, home), rate, backend, feedback
     )

@@ -16,6 +16,13 @@ MAX_TEXT_BYTES = 1_000_000
 _BOMS = {b"\xff\xfe": "UTF-16", b"\xfe\xff": "UTF-16", b"\x00\x00\xfe\xff": "UTF-32"}
 
 
+def _size_text(n_bytes: int) -> str:
+    """``n_bytes`` in the unit a person reads: "256 kB", "3.2 MB"."""
+    if n_bytes < 1_000_000:
+        return f"{n_bytes / 1e3:.3g} kB"
+    return f"{n_bytes / 1e6:.3g} MB"
+
+
 def read_text(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
     """The UTF-8 text of ``path`` (a ``what``: "stack file", "robot file"...)."""
     path = Path(path)
@@ -27,7 +34,7 @@ def read_text(path: str | Path, what: str, max_bytes: int = MAX_TEXT_BYTES) -> s
         size = path.stat().st_size
         if size > max_bytes:
             raise CartesioError(
-                f"{what} too large: {size / 1e6:.1f} MB (at most {max_bytes / 1e6:g} MB)",
+                f"{what} too large: {_size_text(size)} (at most {_size_text(max_bytes)})",
                 file=path,
             )
         data = path.read_bytes()[: max_bytes + 1]

@@ -36,7 +36,7 @@ MAX_ITEMS = 1000
 #: Longest waypoint time (s from now).
 MAX_WAYPOINT_TIME = 3600.0
 #: Largest JSON command (bytes) and its deepest nesting.
-MAX_JSON_BYTES = 256 * 1024
+MAX_JSON_BYTES = 256_000
 MAX_JSON_DEPTH = 16
 #: A task's lambda is the fraction of its error corrected in one control period: above 1 the
 #: velocity-level IK overshoots.

@@ -294,10 +294,12 @@ def test_every_input_that_once_stopped_the_server_is_refused(
         ]
         for i in range(300)
     ]  # 300 waypoints: about half a second of planning, off the control thread
-    started = time.monotonic()
+    faults = monitor.beats[-1].faults
     answer = call_json(client, "set_waypoints", "Hand", waypoints=path)
     assert answer.success, answer.message
-    assert hand.wait_reach(20.0) and time.monotonic() - started < 15.0
+    assert hand.wait_reach(30.0)  # 7 s of motion; the loop may run slower than wall time
+    beat = monitor.beats[-1]
+    assert beat.faults == faults, beat.last_fault  # e.g. "waypoint plan late"
     for name in ("huge.yaml", "bomb.yaml", "a_folder.yaml"):
         started = time.monotonic()
         message = _failure(call_json(client, "load_controller", name="ik", stack=name))

@@ -6,22 +6,12 @@ Registered on the main typer app by ``app.command()(behave)``.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from cartesio_cli.behave.launch import behaviour_stack, open_session, open_threaded
-from cartesio_cli.behave.launch import connect as connect_robot
-from cartesio_cli.behave.progress import BehaviourProgress, result_table
-from cartesio_cli.behave.runner import (
-    BehaviourResult,
-    Listener,
-    Transition,
-    load_behaviour,
-    run_behaviour,
-)
 from cartesio_cli.cli_options import (
     BACKENDS,
     NoRecordOpt,
@@ -33,7 +23,9 @@ from cartesio_cli.cli_options import (
     exclusive,
 )
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.stack.loader import load_problem
+
+if TYPE_CHECKING:
+    from cartesio_cli.behave.runner import BehaviourResult, Listener, Transition
 
 __all__ = ["behave"]
 
@@ -74,6 +66,13 @@ def behave(
     ] = False,
 ) -> None:
     """Run a behaviour (a state machine) against a backend, or a running server."""
+    # Imported here: `cartesio --help` and `cartesio check` need none of the runtime.
+    from cartesio_cli.behave.launch import behaviour_stack, open_session, open_threaded
+    from cartesio_cli.behave.launch import connect as connect_robot
+    from cartesio_cli.behave.progress import BehaviourProgress
+    from cartesio_cli.behave.runner import load_behaviour, run_behaviour
+    from cartesio_cli.stack.loader import load_problem
+
     exclusive(record=record, no_record=no_record)
     cls = load_behaviour(file)
     behaviour = cls()
@@ -145,6 +144,8 @@ def _recorder(session: Any, path: Path, machine: str, runner: Any = None) -> Lis
 
 
 def _summary(result: BehaviourResult, video: Path | None, record: Path | None) -> None:
+    from cartesio_cli.behave.progress import result_table
+
     console.print(result_table(result))
     if result.metrics:
         table = Table(title="measured")

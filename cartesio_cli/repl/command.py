@@ -23,7 +23,6 @@ from cartesio_cli.entry import run_command
 from cartesio_cli.repl.connection import ClientFactory, Link, open_link
 from cartesio_cli.repl.console import interact
 from cartesio_cli.repl.namespace import banner, build_namespace
-from cartesio_cli.session import RobotSource
 
 # Replaced in tests (or by another middleware) to build the --connect client.
 CLIENT_FACTORY: ClientFactory | None = None
@@ -42,6 +41,8 @@ def repl(
     web_host: WebHostOpt = DEFAULT_WEB_HOST,
 ) -> None:
     """Interactive prompt: each task is a variable (LeftArm.move(dz=-0.1, t=2), status(), ...)."""
+    from cartesio_cli.session import RobotSource
+
     link = open_link(
         stack,
         connect,

@@ -11,13 +11,15 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.robot.model import RobotModel
-from cartesio_cli.runtime.client import CartesianClient, LocalTransport
-from cartesio_cli.runtime.runner import RealtimeRunner
-from cartesio_cli.session import RobotSource, Session
+
+if TYPE_CHECKING:
+    from cartesio_cli.robot.model import RobotModel
+    from cartesio_cli.runtime.client import CartesianClient
+    from cartesio_cli.runtime.runner import RealtimeRunner
+    from cartesio_cli.session import RobotSource
 
 # A client factory: source tag ("repl", "web", "teleop") -> a client with the CartesianClient API.
 ClientFactory = Callable[[str], Any]
@@ -72,6 +74,9 @@ def local_link(
     The stack's ``targets:`` (a scripted demo) are skipped unless ``play_targets``: an
     interactive session starts with the robot holding still.
     """
+    from cartesio_cli.runtime.runner import RealtimeRunner
+    from cartesio_cli.session import Session
+
     session = Session.build(stack, robot, rate, backend)
     if not play_targets:
         session.loop.schedule = None
@@ -83,6 +88,8 @@ def runner_link(runner: RealtimeRunner, description: str = "local controller") -
     started = not runner.running
     if started:
         runner.start()
+
+    from cartesio_cli.runtime.client import CartesianClient, LocalTransport
 
     def factory(source: str) -> CartesianClient:
         return CartesianClient(LocalTransport(runner, source=source))

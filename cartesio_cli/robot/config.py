@@ -111,7 +111,7 @@ class RobotConfig:
     def load(cls, path: str | Path) -> RobotConfig:
         """Read and validate a robot YAML file."""
         path = Path(path)
-        data = load_yaml(read_text(path, "robot file", 256 * 1024), path)
+        data = load_yaml(read_text(path, "robot file", 256_000), path)
         if not isinstance(data, dict):
             raise CartesioError("a robot file must be a mapping of keys", file=path)
         return cls.from_dict(data, base_dir=path.parent, source=path)

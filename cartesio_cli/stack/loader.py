@@ -63,7 +63,7 @@ SUPPORTED_BACK_ENDS = ("piqp", "daqp")
 #: Fastest joint velocity limit a stack may set (rad/s, m/s): a wheel at 100 rad/s is fast.
 MAX_JOINT_VELOCITY = 1e3
 #: Largest stack file (bytes): shipped stacks are ~5 kB.
-MAX_STACK_BYTES = 256 * 1024
+MAX_STACK_BYTES = 256_000
 SUPPORTED_FRONT_ENDS = ("ihqp",)
 
 

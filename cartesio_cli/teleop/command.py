@@ -20,7 +20,6 @@ from cartesio_cli.cli_options import (
 )
 from cartesio_cli.entry import run_command
 from cartesio_cli.repl.connection import ClientFactory, open_link
-from cartesio_cli.session import RobotSource
 from cartesio_cli.teleop.app import run_keyboard
 
 # Replaced in tests (or by another middleware) to build the --connect client.
@@ -56,6 +55,8 @@ def teleop(
     play_targets: PlayTargetsOpt = False,
 ) -> None:
     """Jog a task with the keyboard: w/s a/d r/f move, u/o i/k j/l rotate, +/- speed, q quits."""
+    from cartesio_cli.session import RobotSource
+
     link = open_link(
         stack,
         connect,
