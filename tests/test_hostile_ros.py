@@ -163,7 +163,7 @@ class Monitor:
         assert ticks > MIN_RATE_UNDER_ATTACK * RATE * span, f"{ticks} ticks in {span:.1f} s"
         # After it: the rate it had before (measured the same way, in the same run).
         rates = [self.rate()]
-        while rates[-1] < 0.95 * self.baseline and len(rates) < 5:
+        while rates[-1] < 0.95 * self.baseline and len(rates) < 10:  # the client drains too
             rates.append(self.rate())
         print("rates after", [round(r) for r in rates], "baseline", round(self.baseline))
         after = rates[-1]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -116,7 +117,7 @@ def test_the_bag_reads_with_the_mcap_library(panda_bag: Path) -> None:
     command = decoded[topics.COMMANDS]
     assert command.method == "set_pose_reference" and command.tick == 100
     # Foxglove shows the robot from /robot_description (links named like the TF frames,
-    # meshes as file:// URIs) and the TF tree.
+    # meshes as the URDF writes them: nothing of this machine's paths) and the TF tree.
     schemas = {s.name for s in summary.schemas.values()}
     assert {
         "std_msgs/msg/String",
@@ -125,7 +126,8 @@ def test_the_bag_reads_with_the_mcap_library(panda_bag: Path) -> None:
     } <= schemas
     urdf = decoded[topics.ROBOT_DESCRIPTION].data
     assert urdf.startswith("<robot") and '<link name="ci/panda_link0"' in urdf
-    assert 'filename="file:///' in urdf and "package://" not in urdf
+    assert 'filename="package://example-robot-data/' in urdf and "file://" not in urdf
+    assert str(ROOT) not in urdf and sys.prefix not in urdf
     assert command.source == "test" and command.error == ""
     assert len(decoded["/cartesian/Postural/state"].error) == 7
 

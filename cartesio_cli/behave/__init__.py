@@ -8,8 +8,9 @@ with ``--connect``, against a running server; :func:`run_behaviour` does it from
 """
 
 # The names load on first use, so that the `cartesio` CLI starts without the runtime.
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from cartesio_cli.lazy import lazy_getattr
 
 if TYPE_CHECKING:
     from cartesio_cli.behave.machine import (
@@ -68,13 +69,4 @@ _HOMES = {
     "wait_reached": "cartesio_cli.behave.steps",
 }
 __all__ = sorted(_HOMES)
-
-
-def __getattr__(name: str) -> Any:
-    """Import a public name from the module that defines it, the first time it is used."""
-    home = _HOMES.get(name)
-    if home is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(home), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, _HOMES)

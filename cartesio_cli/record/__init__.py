@@ -7,8 +7,7 @@ compares two. The names below are imported lazily (the writer process stays ligh
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Any
+from cartesio_cli.lazy import lazy_getattr
 
 _EXPORTS = {
     "Recorder": "cartesio_cli.record.recorder",
@@ -18,9 +17,4 @@ _EXPORTS = {
 }
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'cartesio_cli.record' has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _EXPORTS)

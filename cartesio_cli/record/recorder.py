@@ -137,7 +137,7 @@ class Recorder:
             "metadata": {**self.metadata, "recorder": self._settings()},
             # The writer computes /tf from each row's q with the very same model.
             "model": loop.robot.model.saveToString(),
-            "description": viewer_urdf(loop.robot.config.urdf),
+            "description": viewer_urdf(loop.robot.config.urdf, local_meshes=False),
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._proc = subprocess.Popen(

@@ -2,8 +2,10 @@
 
 Two changes to the URDF as loaded: every link is renamed like its TF frame (``ci/<link>``,
 see :mod:`cartesio_cli.robot.tf_tree`), so the model sits on the published TF without any
-viewer setting; and every mesh ``filename`` becomes an absolute ``file://`` URI resolved on
-this machine (``package://`` URIs need a ROS package index that a pip install has not).
+viewer setting; and, for a live viewer, every mesh ``filename`` becomes an absolute
+``file://`` URI resolved on this machine (``package://`` URIs need a ROS package index that a
+pip install has not). A recording keeps the meshes as the URDF writes them
+(``local_meshes=False``): a bag must not depend on where this checkout is installed.
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from cartesio_cli.robot.resources import resolve_uri
 from cartesio_cli.robot.tf_tree import TF_PREFIX, tf_frame
 
 
-def viewer_urdf(urdf: Path, prefix: str = TF_PREFIX) -> str:
-    """The text of ``urdf`` with links named ``<prefix><link>`` and meshes as ``file://``."""
+def viewer_urdf(urdf: Path, prefix: str = TF_PREFIX, local_meshes: bool = True) -> str:
+    """The text of ``urdf`` with links named ``<prefix><link>`` (and, with ``local_meshes``,
+    meshes as ``file://`` URIs on this machine)."""
     try:
         root = ET.parse(urdf).getroot()
     except (ET.ParseError, OSError) as exc:
@@ -29,7 +32,7 @@ def viewer_urdf(urdf: Path, prefix: str = TF_PREFIX) -> str:
             element = joint.find(tag)
             if element is not None and element.get("link"):
                 element.set("link", tf_frame(element.get("link", ""), prefix))
-    for mesh in root.iter("mesh"):
+    for mesh in root.iter("mesh") if local_meshes else ():
         filename = mesh.get("filename", "")
         try:
             mesh.set("filename", resolve_uri(filename, urdf.parent).as_uri())

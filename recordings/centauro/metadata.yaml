@@ -4,7 +4,7 @@ rosbag2_bagfile_information:
   custom_data:
     cartesio.backend: kinematic
     cartesio.controller: ik
-    cartesio.git: c64c740fd4adf70bcd830a2a6e0376d6e86f24cf
+    cartesio.git: 8f8e0c895ada88447404709595eb4bc924b7cb55
     cartesio.rate: '1000'
     cartesio.robot: robots/centauro.yaml
     cartesio.stack: stacks/centauro.yaml
