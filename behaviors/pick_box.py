@@ -8,16 +8,16 @@ The paper's Section IV-B, as a behaviour::
 1. ``clear_knees``: new postural reference for the front knees (away from the arms): the
    front wheels roll without slipping while the legs open;
 2. ``reach_box``: both hands beside the box, then down to grasp height;
-3. ``squeeze``: the hands pushed into the box's side faces — the arm servos press, and
+3. ``squeeze_box``: the hands pushed into the box's side faces — the arm servos press, and
    friction holds the box (nothing attaches it);
-4. ``lift``: both hands up; the box must come off the ground with them;
+4. ``lift_box``: both hands up; the box must come off the ground with them;
 5. ``load_wheeled``: swap to the ``wheeled`` controller (stacks/centauro_wheeled.yaml);
-6. ``turn``: a 90° waist yaw, which that controller realises by steering and rolling the
+6. ``turn_waist``: a 90° waist yaw, which that controller realises by steering and rolling the
    wheels; the box must stay off the ground;
 7. ``release``: the box lowered to the ground, the arms opened and raised.
 
-In-process on MuJoCo every physical claim is measured (box height, pelvis yaw, wheel side
-slip, box at rest, robot upright) and a failed check fails the behaviour.
+In-process on MuJoCo every physical claim is measured (``checks``: box height, pelvis yaw,
+wheel slip, box at rest, robot upright) and a failed check fails the behaviour.
 """
 
 from __future__ import annotations
@@ -27,32 +27,49 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from cartesio_cli.behave import (
     Behaviour,
-    BehaviourError,
     Robot,
     State,
     hold,
     load_controller,
     reach_pose,
     reach_poses,
-    rotation_between,
     set_posture,
-    wait_for,
 )
-from cartesio_cli.behave.measure import WheelSlipMeter, contact_force, tilt, yaw
+from cartesio_cli.behave.checks import (
+    AtEnd,
+    AtStart,
+    Change,
+    Lowest,
+    Metered,
+    Until,
+    ground_truth,
+    smallest_change,
+)
+from cartesio_cli.behave.measure import WheelSlipMeter, grip_force, tilt, touching, yaw
+from cartesio_cli.behave.objects import (
+    Box,
+    Hand,
+    beside_faces,
+    box_bottom,
+    forearm_pointing,
+    within_reach,
+)
+from cartesio_cli.behave.steps import move_by, released, yawed
 
 HERE = Path(__file__).resolve().parent
-HANDS = (
-    ("LeftArm", "arm1_8", "ball1", "arm1_5", 1.0),
-    ("RightArm", "arm2_8", "ball2", "arm2_5", -1.0),
-)
 BALL_RADIUS = 0.07  # the hands are balls (collision mesh ~0.07 m radius)
+HANDS = (
+    Hand("LeftArm", "arm1_8", 1.0, collision=("ball1",), elbow="arm1_5", radius=BALL_RADIUS),
+    Hand("RightArm", "arm2_8", -1.0, collision=("ball2",), elbow="arm2_5", radius=BALL_RADIUS),
+)
 WHEELS = ("wheel_1", "wheel_2", "wheel_3", "wheel_4")
 WHEEL_JOINTS = ("j_wheel_1", "j_wheel_2", "j_wheel_3", "j_wheel_4")
 WHEEL_RADIUS = 0.124
+UP = np.array([0.0, 0.0, 1.0])
+OUT = np.array([0.0, 1.0, 0.0])  # away from the box, for the left hand (times `side`)
 
 
 class PickBox(Behaviour):
@@ -75,6 +92,7 @@ class PickBox(Behaviour):
     forearm = (-0.5, 0.3, 1.0)  # forearm direction (x back, y outwards, z up) at the grasp
     grasp_below_top = 0.07  # m, height of the hand centres below the box top
     squeeze = 0.02  # m the hands are commanded inside each face
+    squeeze_force = 20.0  # N each hand must press at least (acceptance)
     lift = 0.28  # m commanded lift of the hands (the arms sag a little under the box)
     turn = 90.0  # deg of waist yaw
     turn_time = 10.0  # s
@@ -104,209 +122,148 @@ class PickBox(Behaviour):
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
-        self._orientation: dict[str, np.ndarray] = {}
-        self._ground = 0.0
+        self.grasp_rotation: dict[str, np.ndarray] = {}  # per hand task, set in reach_box
 
-    # ------------------------------------------------------------------ helpers
-    def _box_bottom(self, robot: Robot) -> float:
-        return (
-            float(robot.object_pose(self.box).translation[2]) - robot.object_size(self.box)[2] / 2
-        )
+    def beside_box(self, robot: Robot, inward: float, z: float) -> dict[str, Any]:
+        """Both hands at height ``z`` beside the box (as it is now), ``inward`` m inside its
+        side faces (negative: outside)."""
+        box = Box.of(robot, self.box)
+        return beside_faces(box, HANDS, self.grasp_rotation, inward, z=z)
 
-    def _hand_targets(self, robot: Robot, inward: float, z: float) -> dict[str, pin.SE3]:
-        """World poses of both hands beside the box: ``inward`` m inside the side faces."""
-        pose = robot.object_pose(self.box)
-        half_width = robot.object_size(self.box)[1] / 2
-        offset = half_width + BALL_RADIUS - inward
-        targets = {}
-        for task, _, _, _, side in HANDS:
-            point = pose.translation + pose.rotation @ np.array([0.0, side * offset, 0.0])
-            point[2] = z
-            targets[task] = pin.SE3(self._orientation[task], point)
-        return targets
-
-    def _shift_hands(self, robot: Robot, offset: dict[str, np.ndarray], duration: float) -> None:
-        """Move both hands together, each by an offset (in its task's base link)."""
-        targets = {}
-        for task, delta in offset.items():
-            reference = robot.task(task).get_pose_reference()[0]
-            targets[task] = pin.SE3(reference.rotation, reference.translation + delta)
-        reach_poses(robot, targets, duration, tolerance=0.03, timeout=2.0)
-
-    def _fold_front_legs(self, robot: Robot) -> None:
-        """The front knees to their new posture: the front wheels roll meanwhile and are held
-        again afterwards (re-activating a task holds where the robot is)."""
-        for wheel in self.front_wheel_holds:
-            robot.task(wheel).set_active(False)
-        set_posture(robot, "Postural", self.knees, settle=self.knee_time)
-        for wheel in self.front_wheel_holds:
-            robot.task(wheel).set_active(True)
-
-    # ------------------------------------------------------------------ states
+    # ------------------------------------------------------------------ the steps
     def do_clear_knees(self, robot: Robot) -> None:
-        # The front wheels roll (without slipping) as the front legs open; the pelvis rises
-        # a little, so the rear knees move too. Judged on the simulated joints and wheels.
-        sim = robot.simulation
-        if sim is None:
-            self._fold_front_legs(robot)
-            return
-        before = sim.joint_positions()
-        meter = WheelSlipMeter(sim, WHEELS, WHEEL_JOINTS, WHEEL_RADIUS)
-        grounded = [True]
-
-        def watch() -> None:
-            meter.sample()
-            grounded[0] &= sim.contact_bodies() >= set(WHEELS)
-
-        stop = robot.every_tick(watch)
-        try:
-            self._fold_front_legs(robot)
-        finally:
-            stop()
-        after = sim.joint_positions()
-        moved = min(abs(after[knee] - before[knee]) for knee in self.knees)
-        slip = max(s.lateral_distance + s.longitudinal_distance for s in meter.stats.values())
-        self.metrics["front knee change (rad)"] = round(moved, 3)
-        self.metrics["wheel slip in knee change (m)"] = round(slip, 4)
-        if moved < self.min_knee_change:
-            raise BehaviourError(
-                f"the front knees moved only {moved:.2f} rad (needed {self.min_knee_change:g})"
-            )
-        if not grounded[0] or slip > self.max_side_slip:
-            raise BehaviourError(
-                f"a wheel {'left the ground' if not grounded[0] else 'slid'} while the knees"
-                f" moved (slip {slip * 100:.1f} cm, bound {self.max_side_slip * 100:.0f} cm)"
-            )
+        # the front wheels roll as the legs open: their holds are released meanwhile
+        with released(robot, self.front_wheel_holds):
+            set_posture(robot, "Postural", self.knees, settle=self.knee_time)
 
     def do_reach_box(self, robot: Robot) -> None:
-        box = robot.object_pose(self.box).translation
-        pelvis = robot.frame_pose("pelvis").translation
-        distance = float(np.linalg.norm((box - pelvis)[:2]))
-        if distance > self.reach:
-            raise BehaviourError(
-                f"box '{self.box}' is {distance:.2f} m from the pelvis: out of the arms' "
-                f"reach (at most {self.reach:.2f} m)"
-            )
-        self._ground = self._box_bottom(robot)
-        top = float(box[2]) + robot.object_size(self.box)[2] / 2
+        box = within_reach(robot, self.box, "pelvis", self.reach)
         # forearms up and a little outwards, so that only the balls touch the box
-        for task, hand, _, wrist, side in HANDS:
-            current = robot.frame_pose(hand)
-            forearm = robot.frame_pose(wrist).translation - current.translation
-            wanted = np.array([self.forearm[0], side * self.forearm[1], self.forearm[2]])
-            self._orientation[task] = rotation_between(forearm, wanted) @ current.rotation
-        above = self._hand_targets(robot, -self.clearance, top + 0.15)
+        self.grasp_rotation = {h.task: forearm_pointing(robot, h, self.forearm) for h in HANDS}
+        grasp_height = box.top - self.grasp_below_top
+        above = self.beside_box(robot, -self.clearance, box.top + 0.15)
         reach_poses(robot, above, 3.0, tolerance=0.02, timeout=2.0)
-        beside = self._hand_targets(robot, -self.clearance, top - self.grasp_below_top)
+        beside = self.beside_box(robot, -self.clearance, grasp_height)
         reach_poses(robot, beside, 3.0, tolerance=0.02, timeout=2.0)
 
     def do_squeeze_box(self, robot: Robot) -> None:
-        top = self._box_bottom(robot) + robot.object_size(self.box)[2]
-        grip = self._hand_targets(robot, self.squeeze, top - self.grasp_below_top)
+        grip = self.beside_box(
+            robot, self.squeeze, Box.of(robot, self.box).top - self.grasp_below_top
+        )
         reach_poses(robot, grip, 1.5, tolerance=None)
-        sim = robot.simulation
-        if sim is not None:
-            forces = {ball: 0.0 for _, _, ball, _, _ in HANDS}
-
-            def pressing() -> bool:
-                for ball in forces:
-                    forces[ball] = contact_force(sim, ball, self.box)
-                return min(forces.values()) > 20.0
-
-            wait_for(robot, pressing, 1.0, f"both hands to press on '{self.box}' (> 20 N)")
-            self.metrics["squeeze force (N)"] = round(min(forces.values()), 1)
 
     def do_lift_box(self, robot: Robot) -> None:
-        up = {task: np.array([0.0, 0.0, self.lift]) for task, *_ in HANDS}
-        self._shift_hands(robot, up, 3.0)
+        move_by(robot, {h.task: UP * self.lift for h in HANDS}, 3.0, tolerance=0.03, timeout=2.0)
         hold(robot, 1.0)
-        if robot.simulation is not None:
-            lifted = self._box_bottom(robot) - self._ground
-            self.metrics["lift (m)"] = round(lifted, 3)
-            if lifted < self.min_lift:
-                raise BehaviourError(
-                    f"the box rose only {lifted * 100:.1f} cm (needed {self.min_lift * 100:.0f}):"
-                    " it slipped out of the hands"
-                )
 
     def do_load_wheeled(self, robot: Robot) -> None:
         load_controller(robot, "wheeled", self.wheeled_stack, settle=0.5)
 
     def do_turn_waist(self, robot: Robot) -> None:
         waist = robot.task("Waist")
-        start = waist.get_pose_reference()[0]
-        goal = pin.SE3(
-            pin.rpy.rpyToMatrix(0.0, 0.0, math.radians(self.turn)) @ start.rotation,
-            start.translation,
+        goal = yawed(waist.get_pose_reference()[0], self.turn)
+        reach_pose(
+            robot,
+            waist,
+            goal,
+            self.turn_time,
+            tolerance=0.05,
+            orientation_tolerance=math.radians(2),
         )
-
-        def turn() -> None:
-            reach_pose(
-                robot,
-                waist,
-                goal,
-                self.turn_time,
-                tolerance=0.05,
-                orientation_tolerance=math.radians(2),
-            )
-
-        sim = robot.simulation
-        if sim is None:
-            turn()
-            return
-        yaw0 = yaw(sim.base_pose())
-        meter = WheelSlipMeter(sim, WHEELS, WHEEL_JOINTS, WHEEL_RADIUS)
-        lowest = [math.inf]
-
-        def watch() -> None:
-            meter.sample()
-            lowest[0] = min(lowest[0], self._box_bottom(robot) - self._ground)
-
-        stop = robot.every_tick(watch)
-        try:
-            turn()
-            hold(robot, 1.0)
-        finally:
-            stop()
-        turned = math.degrees(_wrap(yaw(sim.base_pose()) - yaw0))
-        worst = meter.worst()
-        self.metrics["pelvis yaw change (deg)"] = round(turned, 2)
-        self.metrics["lowest box height in turn (m)"] = round(lowest[0], 3)
-        self.metrics["max side slip distance (m)"] = round(worst.lateral_distance, 4)
-        self.metrics["max side slip speed (m/s)"] = round(worst.lateral_max, 4)
-        self.metrics["wheel turns (rad)"] = [round(s.spin, 2) for s in meter.stats.values()]
-        if lowest[0] <= 0.01:
-            raise BehaviourError("the box touched the ground during the turn")
-        if abs(turned - self.turn) > 5.0:
-            raise BehaviourError(f"the pelvis turned {turned:.1f}°, not {self.turn:g}° ± 5°")
-        if worst.lateral_distance > self.max_side_slip:
-            raise BehaviourError(
-                f"a wheel slid sideways {worst.lateral_distance * 100:.1f} cm during the turn"
-                f" (bound {self.max_side_slip * 100:.0f} cm)"
-            )
+        hold(robot, 1.0)
 
     def do_release(self, robot: Robot) -> None:
-        down = {task: np.array([0.0, 0.0, -(self.lift - 0.01)]) for task, *_ in HANDS}
-        self._shift_hands(robot, down, 3.0)
-        opened = {task: np.array([0.0, side * 0.10, 0.0]) for task, _, _, _, side in HANDS}
-        self._shift_hands(robot, opened, 1.5)
-        raised = {task: np.array([0.0, 0.0, 0.15]) for task, *_ in HANDS}
-        self._shift_hands(robot, raised, 1.5)
+        hands = [h.task for h in HANDS]
+        move_by(
+            robot, {t: -UP * (self.lift - 0.01) for t in hands}, 3.0, tolerance=0.03, timeout=2.0
+        )
+        move_by(
+            robot, {h.task: OUT * h.side * 0.10 for h in HANDS}, 1.5, tolerance=0.03, timeout=2.0
+        )
+        move_by(robot, {t: UP * 0.15 for t in hands}, 1.5, tolerance=0.03, timeout=2.0)
         hold(robot, 1.0)
-        sim = robot.simulation
-        if sim is not None:
-            height = self._box_bottom(robot) - self._ground
-            base_tilt = math.degrees(tilt(sim.base_pose()))
-            on_ground = sim.contact_bodies() >= set(WHEELS)
-            self.metrics["box height after release (m)"] = round(height, 3)
-            self.metrics["pelvis tilt after release (deg)"] = round(base_tilt, 2)
-            if height > 0.02:
-                raise BehaviourError(f"the box is {height * 100:.1f} cm above the ground")
-            if base_tilt > 10.0 or not on_ground:
-                raise BehaviourError(
-                    f"the robot is not upright on its wheels (tilt {base_tilt:.1f}°)"
-                )
 
+    # ------------------------------------------------------------------ what is measured
+    def front_knees(self, robot: Robot) -> np.ndarray:
+        joints = ground_truth(robot).joint_positions()
+        return np.array([joints[knee] for knee in self.knees])
 
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
+    def wheels_on_ground(self, robot: Robot) -> int:
+        return touching(ground_truth(robot), WHEELS)
+
+    def wheel_slip(self, robot: Robot) -> WheelSlipMeter:
+        return WheelSlipMeter(ground_truth(robot), WHEELS, WHEEL_JOINTS, WHEEL_RADIUS)
+
+    def resting_height(self, robot: Robot) -> float:
+        return box_bottom(robot, self.box)
+
+    def box_height(self, robot: Robot) -> float:
+        """Of the box bottom above where it stood (m)."""
+        return box_bottom(robot, self.box) - self.measured["ground"]
+
+    def weakest_grip(self, robot: Robot) -> float:
+        return min(grip_force(ground_truth(robot), h.collision, self.box) for h in HANDS)
+
+    def pelvis_yaw(self, robot: Robot) -> float:
+        return math.degrees(yaw(ground_truth(robot).base_pose()))
+
+    def pelvis_tilt(self, robot: Robot) -> float:
+        return math.degrees(tilt(ground_truth(robot).base_pose()))
+
+    checks = {
+        "clear_knees": [
+            Change(
+                "front knee change (rad)",
+                front_knees,
+                combine=smallest_change,
+                at_least="min_knee_change",
+            ),
+            Metered(
+                "wheel slip in knee change (m)",
+                wheel_slip,
+                read=WheelSlipMeter.slip,
+                at_most="max_side_slip",
+                digits=4,
+            ),
+            Lowest("fewest wheels on the ground in knee change", wheels_on_ground, at_least=4),
+        ],
+        "reach_box": [AtStart("ground", resting_height, report=False)],
+        "squeeze_box": [
+            Until("squeeze force (N)", weakest_grip, above="squeeze_force", within=1.0, digits=1),
+        ],
+        "lift_box": [
+            AtEnd("lift (m)", box_height, at_least="min_lift", why="it slipped out of the hands"),
+        ],
+        "turn_waist": [
+            Change(
+                "pelvis yaw change (deg)",
+                pelvis_yaw,
+                period=360.0,
+                near="turn",
+                tolerance=5.0,
+                digits=2,
+            ),
+            Lowest(
+                "lowest box height in turn (m)", box_height, above=0.01, why="it touched the ground"
+            ),
+            Metered(
+                "max side slip distance (m)",
+                wheel_slip,
+                read=WheelSlipMeter.side_slip,
+                at_most="max_side_slip",
+                digits=4,
+            ),
+            Metered(
+                "max side slip speed (m/s)",
+                wheel_slip,
+                read=WheelSlipMeter.side_slip_speed,
+                digits=4,
+            ),
+            Metered("wheel turns (rad)", wheel_slip, read=WheelSlipMeter.spins, digits=2),
+        ],
+        "release": [
+            AtEnd("box height after release (m)", box_height, at_most=0.02),
+            AtEnd("pelvis tilt after release (deg)", pelvis_tilt, at_most=10.0, digits=2),
+            AtEnd("wheels on the ground after release", wheels_on_ground, at_least=4),
+        ],
+    }

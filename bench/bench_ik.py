@@ -45,16 +45,13 @@ import pinocchio as pin
 from rich.console import Console
 from rich.table import Table
 
-from cartesio_cli.backends.mujoco_scene import (
-    FREE_JOINT_NAME,
-    MujocoOptions,
-    build_scene,
-    joint_address_map,
-    resolve_package_uri,
-)
+from cartesio_cli.backends.mujoco_home import FREE_JOINT_NAME, joint_address_map
+from cartesio_cli.backends.mujoco_options import MujocoOptions
+from cartesio_cli.backends.mujoco_scene import build_scene
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.robot.config import RobotConfig
 from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.robot.resources import resolve_uri
 from cartesio_cli.stack.loader import problem_from_dict
 from cartesio_cli.tasks.cartesian import CartesianTask
 from cartesio_cli.tasks.com import ComTask
@@ -349,7 +346,7 @@ def _kinematic_urdf(config: RobotConfig, tmp: Path) -> Path:
     tree = ET.parse(config.urdf)
     for mesh in tree.getroot().iter("mesh"):
         if "filename" in mesh.attrib:
-            mesh.set("filename", resolve_package_uri(mesh.attrib["filename"], config.urdf))
+            mesh.set("filename", str(resolve_uri(mesh.attrib["filename"], config.urdf.parent)))
     for joint in tree.getroot().iter("joint"):
         if joint.get("name") in config.exclude_joints:
             joint.set("type", "fixed")

@@ -85,16 +85,12 @@ def _print_warnings(problem: Problem) -> None:
 
 
 def _describe(task: Task) -> str:
-    from cartesio_cli.tasks.cartesian import CartesianTask
-
     spec = task.spec
     parts = [f"[bold]{task.label}[/]", f"[cyan]{spec.type}[/]"]
-    if isinstance(task, CartesianTask):
-        parts.append(f"{task.distal_link} in {task.base_link}")
-    elif spec.type == "Gaze":
-        parts.append(f"{spec.distal_link} in {spec.base_link}")
-    elif spec.type == "Subtask":
-        parts.append(f"of {spec.subtask_of}")
+    if spec.distal_link is not None:
+        parts.append(f"{spec.distal_link} in {getattr(task, 'base_link', spec.base_link)}")
+    if spec.parent is not None:
+        parts.append(f"of {spec.parent}")
     parts.append(f"rows {len(task.rows)}/{task.full_size}")
     parts.append(f"λ {task.lambda_:g}")
     w = np.unique(task.weights)
@@ -161,18 +157,19 @@ def check(
 
 
 def _error_columns(task: Task) -> tuple[str, str]:
-    from cartesio_cli.tasks.cartesian import CartesianTask
+    from cartesio_cli.stack.registry import Reference
 
     e = task.e[task.rows]
-    if isinstance(task, CartesianTask):
+    reference = task.spec.task_type.reference
+    if reference is Reference.POSE:
         lin = [r for r in task.rows if r < 3]
         ang = [r for r in task.rows if r >= 3]
         pos = f"{np.linalg.norm(task.e[lin]) * 1e3:.3f} mm" if lin else "-"
         rot = f"{np.linalg.norm(task.e[ang]) * 1e3:.3f} mrad" if ang else "-"
         return pos, rot
-    if task.spec.type == "Com":
+    if reference is Reference.POINT:
         return f"{np.linalg.norm(e) * 1e3:.3f} mm", "-"
-    unit = "rad" if task.spec.type in ("Postural", "Gaze") else ""
+    unit = "rad" if reference in (Reference.POSTURE, Reference.GAZE) else ""
     return f"{np.linalg.norm(e):.4f} {unit}".strip(), "-"
 
 

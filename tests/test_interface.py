@@ -8,7 +8,7 @@ import pytest
 from conftest import PANDA_HAND_STACK, ROOT
 
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.interface.handles import CartesianHandle, ComHandle, PosturalHandle
+from cartesio_cli.interface.handles import CartesianHandle, PointHandle, PosturalHandle
 from cartesio_cli.interface.planning import planning_delay
 from cartesio_cli.session import Session
 from cartesio_cli.stack import load_problem, problem_from_dict
@@ -211,7 +211,7 @@ def test_com_and_postural_handles() -> None:
     session = Session.build(problem)
     com = session.controller.get_task("Com")
     posture = session.controller.get_task("Postural")
-    assert isinstance(com, ComHandle) and isinstance(posture, PosturalHandle)
+    assert isinstance(com, PointHandle) and isinstance(posture, PosturalHandle)
     target = com.get_current_position() + [0.02, 0.0, -0.03]
     com.set_position_reference(target)
     posture.set_reference_posture({"left_elbow_joint": 0.5})

@@ -15,15 +15,13 @@ mujoco = pytest.importorskip("mujoco")
 import pinocchio as pin  # noqa: E402
 
 from cartesio_cli.backends.mujoco import MujocoBackend  # noqa: E402
-from cartesio_cli.backends.mujoco_scene import (  # noqa: E402
-    MujocoOptions,
-    SceneObject,
-    sensor_names,
-)
+from cartesio_cli.backends.mujoco_options import MujocoOptions  # noqa: E402
+from cartesio_cli.backends.mujoco_scene import sensor_names  # noqa: E402
 from cartesio_cli.controllers.ik import IkController  # noqa: E402
 from cartesio_cli.robot.config import RobotConfig  # noqa: E402
 from cartesio_cli.robot.model import RobotModel  # noqa: E402
 from cartesio_cli.stack import load_problem, problem_from_dict  # noqa: E402
+from cartesio_cli.stack.scene import SceneObject  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DT = 0.005  # control period of the IK loops (5 physics steps of 1 ms)

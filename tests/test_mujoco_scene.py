@@ -13,18 +13,17 @@ import yaml
 
 mujoco = pytest.importorskip("mujoco")
 
-from cartesio_cli.backends.mujoco_scene import (  # noqa: E402
+from cartesio_cli.backends.mujoco_home import (  # noqa: E402
     FREE_JOINT_NAME,
-    MujocoOptions,
-    SceneObject,
-    build_scene,
     home_ctrl,
     home_state,
     joint_address_map,
-    resolve_package_uri,
-    scene_objects_from_list,
-    sensor_names,
 )
+from cartesio_cli.backends.mujoco_options import MujocoOptions  # noqa: E402
+from cartesio_cli.backends.mujoco_scene import build_scene, sensor_names  # noqa: E402
+from cartesio_cli.errors import CartesioError  # noqa: E402
+from cartesio_cli.robot.resources import resolve_uri  # noqa: E402
+from cartesio_cli.stack.scene import SceneObject, scene_objects_from_list  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 ERD = "package://example-robot-data/robots/"
@@ -105,7 +104,7 @@ PANDA_HOME = {
 
 
 def _erd(rel: str) -> Path:
-    return Path(resolve_package_uri(ERD + rel, REPO))
+    return resolve_uri(ERD + rel)
 
 
 def _options(text: str) -> MujocoOptions:
@@ -183,37 +182,14 @@ def test_options_defaults_and_parsing() -> None:
     ],
 )
 def test_options_errors_name_the_key(section: dict[str, Any], key: str) -> None:
-    with pytest.raises(ValueError, match=key.replace("(", r"\(").replace("[", r"\[")):
+    with pytest.raises(CartesioError, match=key.replace("(", r"\(").replace("[", r"\[")):
         MujocoOptions.from_dict(section)
 
 
-def test_scene_objects_from_list() -> None:
-    objects = scene_objects_from_list(
-        [
-            {
-                "name": "crate",
-                "size": [0.2, 0.2, 0.2],
-                "mass": 3,
-                "pose": [1, 0, 0.1, 0, 0, 1.5708],
-            },
-            {
-                "name": "table",
-                "type": "table",
-                "size": [1, 0.6, 0.7],
-                "pose": [2, 0, 0],
-                "fixed": True,
-            },
-        ]
-    )
-    assert objects[0] == SceneObject(
-        name="crate", size=(0.2, 0.2, 0.2), mass=3.0, pos=(1.0, 0.0, 0.1), quat=objects[0].quat
-    )
-    np.testing.assert_allclose(objects[0].quat, [np.cos(0.7854), 0, 0, np.sin(0.7854)], atol=1e-5)
-    assert objects[1].kind == "table" and objects[1].fixed
-    with pytest.raises(ValueError, match="duplicate"):
-        scene_objects_from_list([{"name": "a"}, {"name": "a"}])
-    with pytest.raises(ValueError, match="colour"):
-        scene_objects_from_list([{"name": "a", "colour": "red"}])
+def test_a_misspelt_option_suggests_the_key() -> None:
+    with pytest.raises(CartesioError, match="unknown key 'tiemstep'") as info:
+        MujocoOptions.from_dict({"tiemstep": 0.001})
+    assert info.value.suggestions == ["timestep"]
 
 
 @pytest.mark.parametrize("robot", ["centauro", "g1", "panda"])
@@ -382,12 +358,12 @@ def test_contact_pads_friction_cone_and_solimp_reach_the_model() -> None:
         ({"link": "hand", "shape": "cone", "size": [0.1]}, "contact_pads\\[0\\].shape"),
         ({"link": "hand"}, "needs 'link' and 'size'"),
         ({"link": "hand", "size": [0.1, 0.1]}, "contact_pads\\[0\\].size"),
-        ({"link": "hand", "size": [0.1, 0.0, 0.1]}, "positive sizes"),
+        ({"link": "hand", "size": [0.1, 0.0, 0.1]}, "contact_pads\\[0\\].size\\[1\\] .* got 0"),
         ({"link": "hand", "size": [0.1, 0.1, 0.1], "rpy": [0, 0]}, "contact_pads\\[0\\].rpy"),
     ],
 )
 def test_contact_pad_errors_name_the_key(pad: dict[str, Any], message: str) -> None:
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(CartesioError, match=message):
         MujocoOptions.from_dict({"contact_pads": [pad]})
 
 
@@ -395,3 +371,34 @@ def test_a_pad_on_an_unknown_link_fails_at_build() -> None:
     options = MujocoOptions.from_dict({"contact_pads": [{"link": "palm", "size": [0.1, 0.1, 0.1]}]})
     with pytest.raises(ValueError, match="contact_pads\\[0\\].link.*'palm'"):
         build_scene(_erd("panda_description/urdf/panda.urdf"), False, PANDA_HOME, options)
+
+
+# --------------------------------------------------------------------------- mesh URIs
+
+
+def test_mesh_uris_follow_the_one_search_order(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The scene resolves meshes like every reader: environment, the URDF's folders, data."""
+    mesh = resolve_uri(ERD + "panda_description/meshes/collision/link0.stl")
+    urdf_dir = tmp_path / "my_robot" / "urdf"
+    urdf_dir.mkdir(parents=True)
+    (tmp_path / "my_robot" / "meshes").mkdir()
+    (tmp_path / "my_robot" / "meshes" / "base.stl").write_bytes(mesh.read_bytes())
+    (tmp_path / "env" / "my_robot").mkdir(parents=True)  # an overlay without the mesh
+    urdf = urdf_dir / "robot.urdf"
+    urdf.write_text(
+        '<robot name="r"><link name="base"><collision><geometry>'
+        '<mesh filename="package://my_robot/meshes/base.stl"/></geometry></collision>'
+        '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0"'
+        ' iyz="0"/></inertial></link></robot>'
+    )
+    monkeypatch.setenv("CARTESIO_PACKAGE_PATH", str(tmp_path / "env"))
+    model = build_scene(urdf, False, {}, MujocoOptions())  # found next to the URDF
+    assert model.nmesh == 1 and model.mesh_vertnum[0] > 0
+    (tmp_path / "env" / "my_robot" / "meshes").mkdir()
+    (tmp_path / "env" / "my_robot" / "meshes" / "base.stl").write_bytes(mesh.read_bytes())
+    near = resolve_uri("package://my_robot/meshes/base.stl", urdf_dir)
+    assert near == (tmp_path / "env" / "my_robot" / "meshes" / "base.stl").resolve()  # env first
+    with pytest.raises(CartesioError, match="package 'no_robot' not found"):
+        resolve_uri("package://no_robot/meshes/base.stl", urdf_dir)

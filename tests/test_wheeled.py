@@ -17,7 +17,8 @@ from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.loop import ControlLoop
 from cartesio_cli.stack import load_problem
-from cartesio_cli.tasks.wheels import SteeringTask, WheelRollingTask, wheel_spec
+from cartesio_cli.stack.task_parser import build_spec
+from cartesio_cli.tasks.wheels import SteeringTask, WheelRollingTask
 
 STACK = ROOT / "stacks" / "centauro_wheeled.yaml"
 DT = 0.005
@@ -59,12 +60,17 @@ def test_the_wheeled_stack_keeps_its_structure() -> None:
     assert "Steering1" in labels[0] and labels[-1] == ["Postural"]
     rolling = [c for c in problem.constraints if c.type == "WheelRolling"]
     assert [c.label for c in rolling] == ["Rolling1", "Rolling2", "Rolling3", "Rolling4"]
-    assert rolling[0].params == {"wheel_name": "wheel_1", "wheel_radius": RADIUS}  # type: ignore[attr-defined]
+    assert rolling[0].params == {  # type: ignore[attr-defined]
+        "wheel_name": "wheel_1",
+        "wheel_radius": RADIUS,
+        "contact_plane_normal": (0.0, 0.0, 1.0),  # the defaults, filled in
+        "include_z_axis": False,
+    }
     ctl, _ = wheeled()
     assert ctl.name == "wheeled" and ctl.waist is not None and ctl.waist.distal_link == "pelvis"
     assert len(ctl.rolling) == 4 and len(ctl.steering) == 4
     assert [s.steering_joint for s in ctl.steering] == [f"ankle_yaw_{k}" for k in range(1, 5)]
-    assert ctl.get_task("Rolling1").kind == "Task"  # generic handle: active, lambda, weight
+    assert ctl.get_task("Rolling1").kind == "WheelRolling"  # a generic handle: active, lambda...
 
 
 def test_it_refuses_a_stack_without_rolling_and_explains() -> None:
@@ -81,8 +87,8 @@ def test_the_rolling_rows_are_the_contact_point_velocity() -> None:
     q = pin.integrate(model.model, model.q_home, rng.normal(scale=0.2, size=model.nv))
     model.update(q)
     task = WheelRollingTask(
-        wheel_spec(
-            "R", "WheelRolling", wheel_name="wheel_2", wheel_radius=RADIUS, include_z_axis=True
+        build_spec(
+            "WheelRolling", "R", wheel_name="wheel_2", wheel_radius=RADIUS, include_z_axis=True
         ),
         model,
     )
@@ -141,7 +147,7 @@ def test_turning_on_the_spot_steers_tangentially_and_rolls_the_arc() -> None:
 
 def test_steering_takes_the_short_way_keeps_its_sense_and_holds_below_the_deadzone() -> None:
     model = robot("centauro")
-    spec = wheel_spec("S", "CentauroSteering", wheel_name="wheel_1", deadzone=0.01)
+    spec = build_spec("CentauroSteering", "S", wheel_name="wheel_1", deadzone=0.01)
     task = SteeringTask(spec, model)
     q0 = task.target
     assert abs(task.heading()) < 1e-6  # wheel 1 rolls along +x at home
@@ -178,18 +184,18 @@ def test_steering_takes_the_short_way_keeps_its_sense_and_holds_below_the_deadzo
 )
 def test_bad_wheel_keys_fail_with_the_key_named(kind: str, keys: dict, words: str) -> None:  # type: ignore[type-arg]
     with pytest.raises(CartesioError, match=words.replace("[", r"\[").replace(")", r"\)")):
-        wheel_spec("T", kind, **keys)
+        build_spec(kind, "T", **keys)
 
 
 def test_bad_wheel_links_fail_with_the_key_named() -> None:
     model = robot("centauro")
     with pytest.raises(CartesioError, match=r"key 'wheel_name': unknown .*'wheel_9'"):
         WheelRollingTask(
-            wheel_spec("T", "WheelRolling", wheel_name="wheel_9", wheel_radius=0.1), model
+            build_spec("WheelRolling", "T", wheel_name="wheel_9", wheel_radius=0.1), model
         )
     with pytest.raises(CartesioError, match="does not hang from a 1-dof"):
         WheelRollingTask(
-            wheel_spec("T", "WheelRolling", wheel_name="pelvis", wheel_radius=0.1), model
+            build_spec("WheelRolling", "T", wheel_name="pelvis", wheel_radius=0.1), model
         )
 
 

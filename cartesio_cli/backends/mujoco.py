@@ -27,16 +27,12 @@ import numpy as np
 import pinocchio as pin
 
 from cartesio_cli.backends.base import RobotState
-from cartesio_cli.backends.mujoco_scene import (
-    FREE_JOINT_NAME,
-    MujocoOptions,
-    SceneObject,
-    build_scene,
-    home_ctrl,
-    home_state,
-    scene_objects_from_list,
-)
+from cartesio_cli.backends.mujoco_home import FREE_JOINT_NAME, home_ctrl, home_state
+from cartesio_cli.backends.mujoco_options import MujocoOptions
+from cartesio_cli.backends.mujoco_scene import build_scene
+from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.stack.scene import SceneObject, scene_objects_from_list
 
 __all__ = ["MujocoBackend", "home_joint_values"]
 
@@ -180,8 +176,13 @@ class MujocoBackend:
     ) -> None:
         self.robot = robot
         self.feedback = feedback
-        self.options = MujocoOptions.from_dict(robot.config.mujoco)
-        self.objects = scene_objects_from_list(robot.config.scene) if objects is None else objects
+        try:
+            self.options = MujocoOptions.from_dict(robot.config.mujoco)
+            self.objects = (
+                scene_objects_from_list(robot.config.scene) if objects is None else objects
+            )
+        except CartesioError as exc:
+            raise exc.located(file=robot.config.source) from None
         self.model = build_scene(
             robot.config.urdf,
             robot.floating_base,

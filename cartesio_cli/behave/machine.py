@@ -20,14 +20,19 @@ a failure state. The behaviour ends in a final state::
         def do_raise_hand(self, robot: Robot) -> None:
             ee = robot.task("EndEffector")
             reach_pose(robot, ee, up(ee.get_pose_reference()[0]), duration=2.0)
+
+What a state's motion must achieve physically is declared apart, in the ``checks`` table
+(see :mod:`cartesio_cli.behave.checks`); the runner measures it when the robot is simulated.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 from statemachine import State, StateMachine
 
+from cartesio_cli.behave.checks import Check
 from cartesio_cli.errors import CartesioError
 
 __all__ = ["Behaviour", "State", "check_behaviour"]
@@ -45,10 +50,15 @@ class Behaviour(StateMachine):
     success_event: ClassVar[str] = "succeeded"
     failure_event: ClassVar[str] = "aborted"
     failure_states: ClassVar[tuple[str, ...]] = ("failed",)
+    checks: ClassVar[Mapping[str, Sequence[Check]]] = {}
+    """Acceptance checks per state, measured when the robot is simulated
+    (:mod:`cartesio_cli.behave.checks`)."""
 
     def __init__(self, **options: Any) -> None:
         #: Numbers worth reporting at the end (the runner prints them).
         self.metrics: dict[str, Any] = {}
+        #: Every quantity the checks measured so far, by name, unrounded.
+        self.measured: dict[str, Any] = {}
         #: The reason of the failure, once the behaviour took its failure transition.
         self.failure: str | None = None
         for key, value in options.items():
@@ -56,6 +66,7 @@ class Behaviour(StateMachine):
             if (
                 default is None
                 or key.startswith("_")
+                or key == "checks"
                 or callable(default)
                 or isinstance(default, State)
             ):
@@ -116,3 +127,33 @@ def check_behaviour(cls: type[Behaviour], where: object = None) -> None:
                 f"behaviour {name}: state '{state.id}' has no do_{state.id}(self, robot) method",
                 file=where,  # type: ignore[arg-type]
             )
+    _check_checks(cls, where)
+
+
+def _check_checks(cls: type[Behaviour], where: object) -> None:
+    """The ``checks`` table: known states, lists of checks, bounds naming numeric options."""
+
+    def invalid(message: str) -> CartesioError:
+        return CartesioError(f"behaviour {cls.__name__}: {message}", file=where)  # type: ignore[arg-type]
+
+    table: Any = cls.checks
+    if not isinstance(table, Mapping):
+        raise invalid("checks must map state names to lists of checks")
+    working = [s.id for s in cls.states if not s.final]
+    for state, checks in table.items():
+        if state not in working:
+            raise invalid(
+                f"checks for '{state}', which is not a non-final state "
+                f"(states: {', '.join(working)})"
+            )
+        if isinstance(checks, str | Check) or not isinstance(checks, Sequence):
+            raise invalid(f"checks['{state}'] must be a list of checks")
+        for check in checks:
+            if not isinstance(check, Check):
+                raise invalid(f"checks['{state}'] has {check!r}, not a check")
+            for option in check.options():
+                if not isinstance(getattr(cls, option, None), int | float):
+                    raise invalid(
+                        f"check '{check.quantity}' of '{state}' is bounded by '{option}', "
+                        "which is not a numeric option of the behaviour"
+                    )

@@ -7,14 +7,23 @@ behaviours call these on ``robot.simulation`` when it is not ``None``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["WheelSlipMeter", "WheelSlipStats", "contact_force", "tilt", "yaw"]
+__all__ = [
+    "WheelSlipMeter",
+    "WheelSlipStats",
+    "body_velocity",
+    "contact_force",
+    "grip_force",
+    "tilt",
+    "touching",
+    "yaw",
+]
 
 
 def yaw(pose: pin.SE3) -> float:
@@ -32,6 +41,38 @@ def contact_force(sim: object, body_a: str, body_b: str) -> float:
     forces = sim.contact_forces()  # type: ignore[attr-defined]
     total = forces.get((body_a, body_b), np.zeros(3)) + forces.get((body_b, body_a), np.zeros(3))
     return float(np.linalg.norm(total))
+
+
+def grip_force(sim: object, bodies: Iterable[str], obj: str) -> float:
+    """Norm of the contact force between ``obj`` and each of ``bodies`` (a hand's collision
+    bodies), summed (N)."""
+    return sum(contact_force(sim, body, obj) for body in bodies)
+
+
+def touching(sim: object, bodies: Iterable[str], other: str = "world") -> int:
+    """How many of ``bodies`` touch ``other`` (by default the floor and the fixed objects)."""
+    return len(sim.contact_bodies(other) & set(bodies))  # type: ignore[attr-defined]
+
+
+def body_velocity(sim: object, body: str, frame: str = "world") -> np.ndarray:
+    """Linear velocity (m/s) of a simulated body's origin relative to the body ``frame``,
+    expressed in ``frame`` (``"world"``: the world), from MuJoCo's velocities."""
+    model, data = sim.model, sim.data  # type: ignore[attr-defined]
+    twist = np.zeros(6)
+
+    def motion(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        bid = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))
+        if bid < 0:
+            raise KeyError(f"no body '{name}' in the MuJoCo scene")
+        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, bid, twist, 0)
+        return data.xpos[bid].copy(), twist[:3].copy(), twist[3:].copy()
+
+    position, _, linear = motion(body)
+    if frame == "world":
+        return linear
+    origin, omega, drift = motion(frame)
+    rotation = sim.body_pose(frame).rotation  # type: ignore[attr-defined]
+    return np.asarray(rotation.T @ (linear - drift - np.cross(omega, position - origin)))
 
 
 @dataclass
@@ -120,3 +161,19 @@ class WheelSlipMeter:
     def worst(self) -> WheelSlipStats:
         """The wheel with the largest lateral slip distance."""
         return max(self.stats.values(), key=lambda s: s.lateral_distance)
+
+    def side_slip(self) -> float:
+        """Largest distance a wheel slid sideways (m)."""
+        return self.worst().lateral_distance
+
+    def side_slip_speed(self) -> float:
+        """Peak sideways slip speed of the wheel that slid furthest sideways (m/s)."""
+        return self.worst().lateral_max
+
+    def slip(self) -> float:
+        """Largest distance a wheel slid, sideways plus along its rolling direction (m)."""
+        return max(s.lateral_distance + s.longitudinal_distance for s in self.stats.values())
+
+    def spins(self) -> list[float]:
+        """How far each wheel turned (rad), in the order of the wheels."""
+        return [s.spin for s in self.stats.values()]

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cartesio_cli.behave.checks import StateChecks, state_checks
 from cartesio_cli.behave.machine import Behaviour, check_behaviour
 from cartesio_cli.behave.robot import Robot
 from cartesio_cli.behave.steps import BehaviourTimeoutError
@@ -89,8 +90,10 @@ def run_behaviour(
     """Execute ``behaviour`` on ``robot`` until it reaches a final state.
 
     ``listeners`` get every :class:`Transition` (progress display, recorder);
-    ``on_state(state, time)`` is called when a state's work starts. Never raises for what
-    the behaviour or the robot does: errors become the failure transition.
+    ``on_state(state, time)`` is called when a state's work starts. When the robot is
+    simulated, each state's :attr:`Behaviour.checks` are measured around its work and a
+    violated one fails it. Never raises for what the behaviour or the robot does: errors
+    become the failure transition.
     """
     check_behaviour(type(behaviour))
     budgeted = BudgetedRobot(robot, type(behaviour).budget)
@@ -103,14 +106,20 @@ def run_behaviour(
         if on_state is not None:
             on_state(state, entered)
         message: str | None = None
+        checks = state_checks(type(behaviour), state) if robot.simulation is not None else ()
+        measuring = StateChecks(behaviour, budgeted, state, checks)
         try:
+            measuring.begin()
             outcome = getattr(behaviour, f"do_{state}")(budgeted) or behaviour.success_event
+            measuring.finish()
         except CartesioError as exc:
             outcome, message = behaviour.failure_event, f"{state}: {exc.format()}"
         except Exception as exc:  # a bug in the behaviour: fail, keep the traceback
             outcome = behaviour.failure_event
             message = f"{state}: {type(exc).__name__}: {exc}"
             trace = traceback.format_exc()
+        finally:
+            measuring.stop()
         allowed = [event.id for event in behaviour.allowed_events]
         if outcome not in allowed:
             message = (

@@ -8,7 +8,8 @@ failure transition. Waits are bounded: nothing here can hang.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,13 +25,16 @@ __all__ = [
     "change_base_link",
     "hold",
     "load_controller",
+    "move_by",
     "pose_error",
     "reach_pose",
     "reach_poses",
+    "released",
     "rotation_between",
     "set_posture",
     "wait_for",
     "wait_reached",
+    "yawed",
 ]
 
 SETTLE = 2.0
@@ -140,6 +144,45 @@ def reach_poses(
     return {name: errors(name) for name in targets}
 
 
+def move_by(
+    robot: Robot,
+    offsets: Mapping[str, Any],
+    duration: float,
+    *,
+    tolerance: float | None = 0.01,
+    orientation_tolerance: float | None = None,
+    timeout: float | None = None,
+) -> dict[str, tuple[float, float]]:
+    """:func:`reach_poses` to each task's current reference moved by its offset (x, y, z in
+    the task's base link, m), orientation kept: e.g. both hands up together."""
+    targets = {}
+    for name, offset in offsets.items():
+        reference = robot.task(name).get_pose_reference()[0]
+        targets[name] = pin.SE3(reference.rotation, reference.translation + offset)
+    return reach_poses(
+        robot,
+        targets,
+        duration,
+        tolerance=tolerance,
+        orientation_tolerance=orientation_tolerance,
+        timeout=timeout,
+    )
+
+
+@contextmanager
+def released(robot: Robot, tasks: Sequence[str]) -> Iterator[None]:
+    """Deactivate ``tasks`` for the steps in the ``with`` block, then activate them again
+    (an activated task holds where the robot is then): e.g. let held wheels roll."""
+    handles = [robot.task(name) for name in tasks]
+    for handle in handles:
+        handle.set_active(False)
+    try:
+        yield
+    finally:
+        for handle in handles:
+            handle.set_active(True)
+
+
 def set_posture(
     robot: Robot,
     task: str | Any,
@@ -230,3 +273,9 @@ def rotation_between(u: Any, v: Any) -> np.ndarray:
         perpendicular = np.cross(a, other)
         return pin.exp3(math.pi * perpendicular / np.linalg.norm(perpendicular))
     return pin.exp3(axis / s * math.atan2(s, c))
+
+
+def yawed(pose: pin.SE3, degrees: float) -> pin.SE3:
+    """``pose`` turned by ``degrees`` about the vertical through its origin."""
+    turn = pin.rpy.rpyToMatrix(0.0, 0.0, math.radians(degrees))
+    return pin.SE3(turn @ pose.rotation, pose.translation)

@@ -59,7 +59,7 @@ class IkController(CartesianInterface):
         self.bounds: list[BoundConstraint] = []
         self.equalities: list[Task] = []
         for spec in problem.constraints:
-            if spec.is_constraint_type:
+            if spec.is_bound:
                 self.bounds.append(factory.bound(spec))
             else:
                 self.equalities.append(factory.task(spec))

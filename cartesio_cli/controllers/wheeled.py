@@ -29,12 +29,9 @@ from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import Problem
+from cartesio_cli.stack.registry import TaskKind
 from cartesio_cli.tasks.cartesian import CartesianTask
-from cartesio_cli.tasks.wheels import (
-    WHEEL_TASK_TYPES,
-    SteeringTask,
-    WheelRollingTask,
-)
+from cartesio_cli.tasks.wheels import SteeringTask, WheelRollingTask
 
 __all__ = ["WheeledController"]
 
@@ -52,8 +49,7 @@ class WheeledController(IkController):
     def __init__(self, robot: RobotModel, problem: Problem, dt: float = 0.001) -> None:
         if not robot.floating_base:
             raise CartesioError("the wheeled controller needs a floating-base robot")
-        wheel_specs = [s for s in problem.all_tasks() if s.type in WHEEL_TASK_TYPES]
-        if not any(s.type == "WheelRolling" for s in wheel_specs):
+        if not any(s.type == TaskKind.WHEEL_ROLLING for s in problem.all_tasks()):
             raise CartesioError(
                 "the wheeled controller needs a stack with WheelRolling tasks "
                 "(e.g. stacks/centauro_wheeled.yaml): load it with "

@@ -25,11 +25,15 @@ from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.interface.planning import plan_waypoints, planning_delay, waypoint_times
 from cartesio_cli.interface.trajectory import MotionLimits, OnlinePoseFilter, WaypointTrajectory
+from cartesio_cli.stack.registry import Reference
 from cartesio_cli.tasks.base import Task
-from cartesio_cli.tasks.cartesian import CartesianTask
-from cartesio_cli.tasks.com import ComTask
-from cartesio_cli.tasks.gaze import GazeTask
-from cartesio_cli.tasks.postural import PosturalTask
+from cartesio_cli.tasks.references import (
+    PROTOCOLS,
+    BaseLinkMovable,
+    PointReferenced,
+    PoseReferenced,
+    PostureReferenced,
+)
 
 if TYPE_CHECKING:
     from cartesio_cli.interface.base import CartesianInterface
@@ -69,12 +73,12 @@ def _finite(name: str, value: Any, shape: tuple[int, ...], task: str) -> np.ndar
 class TaskHandle:
     """What every task offers: activation, gain (lambda) and weight."""
 
-    kind = "Task"
-
     def __init__(self, ci: CartesianInterface, task: Task) -> None:
         self._ci = ci
         self.task = task
         self.name = task.name
+        self.kind = task.spec.type  # the stack's type name
+        self.reference_kind = task.spec.task_type.reference
 
     def _error(self, message: str, **kw: Any) -> CartesioError:
         return CartesioError(message, task=self.name, **kw)
@@ -459,12 +463,11 @@ class ReferenceHandle(TaskHandle):
 class CartesianHandle(ReferenceHandle):
     """A 6-D pose task (also Gaze: the reference's translation is the point looked at)."""
 
-    kind = "Cartesian"
+    ctask: PoseReferenced
 
-    def __init__(self, ci: CartesianInterface, task: CartesianTask | GazeTask) -> None:
+    def __init__(self, ci: CartesianInterface, task: Any) -> None:
         self.ctask = task
         super().__init__(ci, task)
-        self.kind = task.kind
 
     def _read_reference(self) -> pin.SE3:
         return self.ctask.reference.copy()
@@ -492,8 +495,9 @@ class CartesianHandle(ReferenceHandle):
         The current reference is re-expressed in the new base; references sent after the
         switch are in the new base.
         """
-        if not isinstance(self.ctask, CartesianTask):
-            raise self._error("only Cartesian tasks can change base link")
+        task = self.ctask
+        if not isinstance(task, BaseLinkMovable):
+            raise self._error(f"a {self.kind} task cannot change base link")
         rules.name(base_link, "base link", task=self.name)
         if not self._ci.robot.has_frame(base_link):
             raise self._error(
@@ -504,7 +508,7 @@ class CartesianHandle(ReferenceHandle):
             return
         if base_link == self.ctask.distal_link:
             raise self._error("the base link cannot be the distal link itself")
-        self.ctask.set_base(base_link)
+        task.set_base(base_link)
         self._cancel_plan()
         self._trajectory = None
         self._target = None
@@ -519,47 +523,48 @@ class CartesianHandle(ReferenceHandle):
         return props
 
 
-class ComHandle(ReferenceHandle):
-    """The centre of mass: a position reference (world), same filter and modes."""
+class PointHandle(ReferenceHandle):
+    """A point in the world (the centre of mass...): a position reference, same filter and
+    modes as a pose (its rotation is ignored)."""
 
-    kind = "Com"
+    point_task: PointReferenced
 
-    def __init__(self, ci: CartesianInterface, task: ComTask) -> None:
-        self.com_task = task
+    def __init__(self, ci: CartesianInterface, task: Any) -> None:
+        self.point_task = task
         super().__init__(ci, task)
 
     def _read_reference(self) -> pin.SE3:
-        return pin.SE3(np.eye(3), self.com_task.reference.copy())
+        return pin.SE3(np.eye(3), self.point_task.reference.copy())
 
     def _write_reference(self, pose: pin.SE3, twist: np.ndarray) -> None:
-        self.com_task.reference = pose.translation.copy()
-        self.com_task.velocity_reference[:] = twist[:3]
+        self.point_task.reference = pose.translation.copy()
+        self.point_task.velocity_reference[:] = twist[:3]
 
     def _velocity_reference(self) -> np.ndarray:
-        return np.r_[self.com_task.velocity_reference, np.zeros(3)]
+        return np.r_[self.point_task.velocity_reference, np.zeros(3)]
 
     def get_current_pose(self) -> pin.SE3:
         return pin.SE3(np.eye(3), self.get_current_position())
 
     def set_position_reference(self, position: Sequence[float]) -> None:
-        """Move the centre of mass to ``position`` (world)."""
+        """Move the point to ``position`` (world)."""
         self.set_pose_reference(pin.SE3(np.eye(3), _finite("position", position, (3,), self.name)))
 
     def get_position_reference(self) -> np.ndarray:
-        """The current CoM reference."""
-        return self.com_task.reference.copy()
+        """The current reference (world)."""
+        return self.point_task.reference.copy()
 
     def get_current_position(self) -> np.ndarray:
-        """The CoM now."""
-        return self._ci.robot.com()
+        """The point now (world)."""
+        return self.point_task.current_position()
 
 
 class PosturalHandle(TaskHandle):
     """Joint-space posture: references by joint name."""
 
-    kind = "Postural"
+    ptask: PostureReferenced
 
-    def __init__(self, ci: CartesianInterface, task: PosturalTask) -> None:
+    def __init__(self, ci: CartesianInterface, task: Any) -> None:
         super().__init__(ci, task)
         self.ptask = task
         self._layout: tuple[object, list[str], np.ndarray] | None = None
@@ -611,15 +616,24 @@ class PosturalHandle(TaskHandle):
         return cached[1], cached[2]
 
 
+HANDLES: dict[Reference, Callable[[CartesianInterface, Any], TaskHandle]] = {
+    Reference.POSE: CartesianHandle,
+    Reference.GAZE: CartesianHandle,
+    Reference.POINT: PointHandle,
+    Reference.POSTURE: PosturalHandle,
+    Reference.NONE: TaskHandle,
+}
+
+
 def make_handle(ci: CartesianInterface, task: Task) -> TaskHandle:
-    """The handle class matching a task's kind."""
-    factories: dict[type, Callable[[CartesianInterface, Any], TaskHandle]] = {
-        CartesianTask: CartesianHandle,
-        GazeTask: CartesianHandle,
-        ComTask: ComHandle,
-        PosturalTask: PosturalHandle,
-    }
-    for kind, factory in factories.items():
-        if isinstance(task, kind):
-            return factory(ci, task)
-    return TaskHandle(ci, task)
+    """The handle for a task: the one its type's reference calls for (the task class must
+    implement that reference's protocol, :mod:`cartesio_cli.tasks.references`)."""
+    reference = task.spec.task_type.reference
+    protocol = PROTOCOLS.get(reference)
+    if protocol is not None and not isinstance(task, protocol):
+        raise CartesioError(
+            f"a {task.spec.type} task takes a {reference} reference but its class "
+            f"{type(task).__name__} does not implement {protocol.__name__}",
+            task=task.name,
+        )
+    return HANDLES[reference](ci, task)

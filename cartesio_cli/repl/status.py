@@ -7,6 +7,7 @@ from rich import box
 from rich.table import Table
 
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
+from cartesio_cli.stack.registry import Reference
 
 
 def _position(task: TaskSnapshot) -> str:
@@ -18,7 +19,7 @@ def _position(task: TaskSnapshot) -> str:
 def _error(task: TaskSnapshot) -> str:
     if task.error.size == 0:
         return "-"
-    if task.kind in ("Cartesian", "Com") and task.pose is not None:
+    if task.reference_kind in (Reference.POSE, Reference.POINT) and task.pose is not None:
         return f"{np.linalg.norm(task.error[:3]) * 1e3:.2f} mm"
     return f"{np.linalg.norm(task.error):.4f}"
 

@@ -19,6 +19,7 @@ import pinocchio as pin
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.repl.jog import Jog, twist_of
 from cartesio_cli.repl.poses import Pose, absolute_pose, as_se3, offset_pose
+from cartesio_cli.stack.registry import Reference, reference_of
 
 # The proxy methods offered as-is on every task variable (when the task kind has them).
 PROXY_METHODS = (
@@ -325,8 +326,8 @@ class PoseTaskVar(TaskVar):
         return f"<{self.kind} {self.name}: {self.mode}, {self.state}{flag}, {pose}>"
 
 
-class ComVar(PoseTaskVar):
-    """The centre of mass: a position in the world."""
+class PointVar(PoseTaskVar):
+    """A point in the world (the centre of mass...): a position, no orientation."""
 
     _rotations = False
 
@@ -338,13 +339,13 @@ class ComVar(PoseTaskVar):
         t: float | None = None,
         wait: bool = False,
     ) -> Pose:
-        """Move the CoM by ``dx, dy, dz`` (m, world); ``t`` seconds, ``wait`` to block."""
+        """Move the point by ``dx, dy, dz`` (m, world); ``t`` seconds, ``wait`` to block."""
         return super().move(dx, dy, dz, t=t, wait=wait)
 
     def jog(  # type: ignore[override]
         self, vx: float = 0.0, vy: float = 0.0, vz: float = 0.0, t: float = 1.0
     ) -> None:
-        """Move the CoM at ``vx, vy, vz`` (m/s, world) for ``t`` s, in the background."""
+        """Move the point at ``vx, vy, vz`` (m/s, world) for ``t`` s, in the background."""
         super().jog(vx, vy, vz, t=t)
 
 
@@ -394,14 +395,14 @@ class PosturalVar(TaskVar):
 
 
 def make_task_var(proxy: Any, client: Any) -> TaskVar:
-    """The variable class for a task's kind (``client`` gives the robot's state)."""
-    classes: dict[str, type[TaskVar]] = {
-        "Com": ComVar,
-        "Cartesian": PoseTaskVar,
-        "Gaze": PoseTaskVar,
-        "Postural": PosturalVar,
+    """The variable class for a task's reference (``client`` gives the robot's state)."""
+    classes: dict[Reference, type[TaskVar]] = {
+        Reference.POINT: PointVar,
+        Reference.POSE: PoseTaskVar,
+        Reference.GAZE: PoseTaskVar,
+        Reference.POSTURE: PosturalVar,
     }
-    return classes.get(str(proxy.kind), TaskVar)(proxy, client)
+    return classes.get(reference_of(str(proxy.kind)), TaskVar)(proxy, client)
 
 
 def _did_you_mean(name: str, candidates: list[str]) -> str:

@@ -1,13 +1,15 @@
 """The auto-generated per-task and global ROS 2 API (inputs: topics and services).
 
-For every task of the stack, by kind (names after CartesI/O's, under ``/cartesian``):
+For every task of the stack, by the reference its type's registry record names (names after
+CartesI/O's, under ``/cartesian``):
 
 * all: services ``<task>/set_active`` (std_srvs/SetBool), ``<task>/get_task_properties``;
-* Cartesian / Gaze: ``<task>/reference`` (PoseStamped, in the base link),
+* pose (Cartesian) / gaze: ``<task>/reference`` (PoseStamped, in the base link),
   ``<task>/velocity_reference`` (TwistStamped, in the header's frame), services
   ``<task>/set_control_mode`` and (Cartesian) ``<task>/set_base_link``;
-* Com: ``<task>/reference`` (PointStamped, world), ``<task>/set_control_mode``;
-* Postural: ``<task>/reference`` (JointState, by joint name).
+* point (Com, any point type): ``<task>/reference`` (PointStamped, world),
+  ``<task>/set_control_mode``;
+* posture (Postural): ``<task>/reference`` (JointState, by joint name).
 
 Global services: ``get_task_list``, ``load_controller``, ``reset`` (std_srvs/Trigger) and
 ``command`` (any runtime :class:`Command` as JSON — what :class:`RosClient` uses).
@@ -46,9 +48,8 @@ from cartesio_cli.ros.conversions import pose_args, posture_args, properties_msg
 from cartesio_cli.ros.streams import LatestWins, merge_posture
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.snapshot import TaskSnapshot
+from cartesio_cli.stack.registry import Reference
 
-POSE_KINDS = ("Cartesian", "Gaze")
-REFERENCE_KINDS = (*POSE_KINDS, "Com")
 QUEUE_DEPTH = 10
 
 
@@ -69,22 +70,23 @@ class TaskEndpoints:
         self.bridge = bridge
         self.name = task.name
         self.kind = task.kind
+        reference = task.reference_kind
         self.streams: dict[str, LatestWins] = {}
         self.handles: list[Any] = []
         topic = lambda leaf: names.task_topic(self.name, leaf)  # noqa: E731
         self._service(SetBool, topic(names.SET_ACTIVE), self._set_active)
         self._service(GetTaskProperties, topic(names.GET_TASK_PROPERTIES), self._properties)
-        if self.kind in POSE_KINDS:
+        if reference.takes_pose:
             self._subscribe(PoseStamped, topic(names.REFERENCE), self._on_pose, raw=True)
             self._subscribe(TwistStamped, topic(names.VELOCITY_REFERENCE), self._on_twist, raw=True)
-        elif self.kind == "Com":
+        elif reference is Reference.POINT:
             self._subscribe(PointStamped, topic(names.REFERENCE), self._on_point, raw=True)
-        elif self.kind == "Postural":
+        elif reference is Reference.POSTURE:
             self._subscribe(JointState, topic(names.REFERENCE), self._on_posture)
             self.streams["set_reference_posture"] = LatestWins(bridge, merge_posture)
-        if self.kind in REFERENCE_KINDS:
+        if reference.moves_in_space:
             self._service(SetControlMode, topic(names.SET_CONTROL_MODE), self._set_mode)
-        if self.kind == "Cartesian":
+        if reference is Reference.POSE:
             self._service(SetBaseLink, topic(names.SET_BASE_LINK), self._set_base_link)
 
     # ------------------------------------------------------------------ plumbing

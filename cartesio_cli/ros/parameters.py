@@ -19,10 +19,10 @@ from rclpy.parameter import Parameter
 
 from cartesio_cli.interface.handles import LAMBDA_MAX
 from cartesio_cli.ros.bridge import LoopBridge
-from cartesio_cli.ros.endpoints import REFERENCE_KINDS
 from cartesio_cli.ros.guard import describe
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.snapshot import TaskSnapshot
+from cartesio_cli.stack.registry import Reference
 from cartesio_cli.validation import safe_text
 
 Read = Callable[[TaskSnapshot], Any]
@@ -52,9 +52,9 @@ _SPECS: dict[str, tuple[Parameter.Type, Read, str]] = {
 def task_properties(task: TaskSnapshot) -> tuple[str, ...]:
     """The properties a task of this kind exposes."""
     props = ["active", "lambda", "weight"]
-    if task.kind in REFERENCE_KINDS:
+    if task.reference_kind.moves_in_space:
         props.append("control_mode")
-    if task.kind == "Cartesian":
+    if task.reference_kind is Reference.POSE:
         props.append("base_link")
     return tuple(props)
 

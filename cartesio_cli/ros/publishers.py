@@ -36,9 +36,9 @@ from cartesio_cli.ros.conversions import (
     state_msg,
     twist_msg,
 )
-from cartesio_cli.ros.endpoints import POSE_KINDS
 from cartesio_cli.ros.tf import TfTree
 from cartesio_cli.runtime.snapshot import Snapshot
+from cartesio_cli.stack.registry import Reference
 from cartesio_cli.validation import safe_text
 
 STATIC_QOS = QoSProfile(
@@ -120,14 +120,15 @@ class SnapshotPublisher:
         for task in bridge.latest.tasks.values():
             topic = lambda leaf, t=task.name: names.task_topic(t, leaf)  # noqa: E731
             pubs: dict[str, Any] = {"error": create(TaskError, topic(names.TASK_ERROR), DEPTH)}
-            if task.kind in POSE_KINDS:
+            reference = task.reference_kind
+            if reference.takes_pose:
                 pubs["reference"] = create(PoseStamped, topic(names.CURRENT_REFERENCE), DEPTH)
                 pubs["velocity"] = create(
                     TwistStamped, topic(names.CURRENT_VELOCITY_REFERENCE), DEPTH
                 )
-            elif task.kind == "Com":
+            elif reference is Reference.POINT:
                 pubs["reference"] = create(PointStamped, topic(names.CURRENT_REFERENCE), DEPTH)
-            elif task.kind == "Postural":
+            elif reference is Reference.POSTURE:
                 pubs["reference"] = create(JointState, topic(names.CURRENT_REFERENCE), DEPTH)
             self.task_topics[task.name] = pubs
 
@@ -204,7 +205,7 @@ class SnapshotPublisher:
             if reference is None:
                 continue
             frame = names.tf_frame(task.base_link)
-            if task.kind in POSE_KINDS and task.reference is not None:
+            if task.reference_kind.takes_pose and task.reference is not None:
                 pose = PoseStamped(pose=pose_msg(task.reference))
                 pose.header.stamp, pose.header.frame_id = stamp, frame
                 reference.publish(pose)
@@ -212,7 +213,7 @@ class SnapshotPublisher:
                     twist = TwistStamped(twist=twist_msg(task.velocity_reference))
                     twist.header.stamp, twist.header.frame_id = stamp, frame
                     pubs["velocity"].publish(twist)
-            elif task.kind == "Com" and task.reference is not None:
+            elif task.reference_kind is Reference.POINT and task.reference is not None:
                 point = PointStamped(point=point_msg(task.reference.translation))
                 point.header.stamp, point.header.frame_id = stamp, world
                 reference.publish(point)

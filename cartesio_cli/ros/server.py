@@ -42,6 +42,7 @@ from cartesio_cli.ros.names import NODE_NAME, STREAMS_NODE_NAME, check_task_name
 from cartesio_cli.ros.node import RosNode
 from cartesio_cli.runtime.runner import RealtimeRunner, TimingSummary
 from cartesio_cli.session import RobotSource, Session
+from cartesio_cli.stack.registry import Reference
 
 
 @dataclass(frozen=True)
@@ -118,8 +119,8 @@ class CartesianServer:
         tasks = self.bridge.latest.tasks.values()
         self.endpoints = [TaskEndpoints(node, self.bridge, t, streams) for t in tasks]
         self.global_endpoints = GlobalEndpoints(node, self.bridge)
-        cartesian = [t.name for t in tasks if t.kind == "Cartesian"]
-        self.reach = [ReachServer(node, self.bridge, name) for name in cartesian]
+        posed = [t.name for t in tasks if t.reference_kind is Reference.POSE]
+        self.reach = [ReachServer(node, self.bridge, name) for name in posed]
         self.parameters = TaskParameters(node, self.bridge)
         self._timers.append(node.create_timer(0.2, self.parameters.sync))
         rates = Rates(

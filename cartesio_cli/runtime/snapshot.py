@@ -13,6 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from cartesio_cli.interface.handles import CartesianHandle, PosturalHandle, ReferenceHandle
+from cartesio_cli.stack.registry import Reference, reference_of
 
 if TYPE_CHECKING:
     from cartesio_cli.runtime.loop import ControlLoop
@@ -36,6 +37,11 @@ class TaskSnapshot:
     reference: pin.SE3 | None = None
     velocity_reference: np.ndarray | None = None
     posture_reference: dict[str, float] | None = None
+
+    @property
+    def reference_kind(self) -> Reference:
+        """What reference the task takes (from its type's registry record)."""
+        return reference_of(self.kind)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,4 @@
-"""Dense QP back-ends behind one small interface.
-
-Each solves ``min ½ xᵀPx + cᵀx  s.t.  A x = b,  h_l <= G x <= h_u,  x_l <= x <= x_u``.
-"""
+"""Dense QP back-ends behind one small interface: ``solve(slot, Qp) -> QpResult``."""
 
 from __future__ import annotations
 
@@ -11,6 +8,30 @@ from typing import Protocol
 import numpy as np
 
 from cartesio_cli.errors import CartesioError
+
+
+@dataclass(slots=True)
+class Qp:
+    """One dense QP: ``min ½ xᵀPx + cᵀx  s.t.  A x = b,  h_l <= G x <= h_u,  x_l <= x <= x_u``.
+
+    Nothing is copied: the fields may be views of preallocated arrays. ``A``/``G`` with zero
+    rows mean no equalities/inequality rows; infinite bounds (``h_*``, ``x_*``) bound nothing.
+    """
+
+    P: np.ndarray
+    c: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    G: np.ndarray
+    h_l: np.ndarray
+    h_u: np.ndarray
+    x_l: np.ndarray
+    x_u: np.ndarray
+
+    @property
+    def dims(self) -> tuple[int, int, int]:
+        """Unknowns, equality rows and inequality rows."""
+        return self.P.shape[0], self.A.shape[0], self.G.shape[0]
 
 
 @dataclass
@@ -27,19 +48,7 @@ class QpBackend(Protocol):
 
     name: str
 
-    def solve(
-        self,
-        slot: int,
-        P: np.ndarray,
-        c: np.ndarray,
-        A: np.ndarray,
-        b: np.ndarray,
-        G: np.ndarray,
-        h_l: np.ndarray,
-        h_u: np.ndarray,
-        x_l: np.ndarray,
-        x_u: np.ndarray,
-    ) -> QpResult: ...
+    def solve(self, slot: int, qp: Qp) -> QpResult: ...
 
 
 class PiqpBackend:
@@ -63,32 +72,22 @@ class PiqpBackend:
         solver.settings.verbose = False
         return solver
 
-    def solve(
-        self,
-        slot: int,
-        P: np.ndarray,
-        c: np.ndarray,
-        A: np.ndarray,
-        b: np.ndarray,
-        G: np.ndarray,
-        h_l: np.ndarray,
-        h_u: np.ndarray,
-        x_l: np.ndarray,
-        x_u: np.ndarray,
-    ) -> QpResult:
-        shape = (P.shape[0], A.shape[0], G.shape[0])
-        cached = self._solvers.get(slot)
+    def solve(self, slot: int, qp: Qp) -> QpResult:
+        """Solve ``qp``, reusing the slot's solver object while the dimensions are the same."""
+        shape = qp.dims
+        has_eq, has_in = shape[1] > 0, shape[2] > 0
         args = dict(
-            P=np.asfortranarray(P),
-            c=c,
-            A=np.asfortranarray(A) if shape[1] else None,
-            b=b if shape[1] else None,
-            G=np.asfortranarray(G) if shape[2] else None,
-            h_l=h_l if shape[2] else None,
-            h_u=h_u if shape[2] else None,
-            x_l=x_l,
-            x_u=x_u,
+            P=np.asfortranarray(qp.P),
+            c=qp.c,
+            A=np.asfortranarray(qp.A) if has_eq else None,
+            b=qp.b if has_eq else None,
+            G=np.asfortranarray(qp.G) if has_in else None,
+            h_l=qp.h_l if has_in else None,
+            h_u=qp.h_u if has_in else None,
+            x_l=qp.x_l,
+            x_u=qp.x_u,
         )
+        cached = self._solvers.get(slot)
         if cached is not None and cached[0] == shape:
             solver = cached[1]
             solver.update(**args)  # type: ignore[attr-defined]
@@ -114,26 +113,15 @@ class DaqpBackend:
         self._daqp = daqp
         self.tolerance = tolerance
 
-    def solve(
-        self,
-        slot: int,
-        P: np.ndarray,
-        c: np.ndarray,
-        A: np.ndarray,
-        b: np.ndarray,
-        G: np.ndarray,
-        h_l: np.ndarray,
-        h_u: np.ndarray,
-        x_l: np.ndarray,
-        x_u: np.ndarray,
-    ) -> QpResult:
-        rows = np.vstack([A, G]) if G.shape[0] else A
-        upper = np.concatenate([x_u, b, h_u]).clip(-self._INF, self._INF)
-        lower = np.concatenate([x_l, b, h_l]).clip(-self._INF, self._INF)
+    def solve(self, slot: int, qp: Qp) -> QpResult:
+        """Solve ``qp`` (DAQP keeps no state between calls: ``slot`` is unused)."""
+        rows = np.vstack([qp.A, qp.G]) if qp.G.shape[0] else qp.A
+        upper = np.concatenate([qp.x_u, qp.b, qp.h_u]).clip(-self._INF, self._INF)
+        lower = np.concatenate([qp.x_l, qp.b, qp.h_l]).clip(-self._INF, self._INF)
         sense = np.zeros(upper.size, dtype=np.int32)
-        sense[x_u.size : x_u.size + b.size] = 5
+        sense[qp.x_u.size : qp.x_u.size + qp.b.size] = 5  # DAQP's flag for an equality row
         x, _, flag, _ = self._daqp.solve(
-            np.ascontiguousarray(P), c, np.ascontiguousarray(rows), upper, lower, sense
+            np.ascontiguousarray(qp.P), qp.c, np.ascontiguousarray(rows), upper, lower, sense
         )
         ok = flag >= 1 and bool(np.all(np.isfinite(x)))
         return QpResult(ok, np.asarray(x), f"exitflag {flag}")

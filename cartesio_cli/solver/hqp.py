@@ -23,7 +23,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import lapack
 
-from cartesio_cli.solver.backends import QpBackend, QpResult, make_backend
+from cartesio_cli.solver.backends import Qp, QpBackend, QpResult, make_backend
+
+# Slack [velocity units, m/s or rad/s] by which a closed-form step may cross a bound or an
+# inequality row and still be accepted: rounding of ``x + N z`` only, far below the QP tolerance.
+BOUND_TOLERANCE = 1e-12
+# Ridge [cost per (unit velocity)²] under a user regulariser ``ε AᵀWA``, whose tasks may leave
+# joints unweighted: keeps every level's Hessian positive definite (Cholesky, strictly convex
+# QP); 1e6 times below the default ε, so it does not bias the solution.
+REGULARIZER_RIDGE = 1e-12
 
 
 @dataclass
@@ -76,12 +84,14 @@ class HierarchicalQp:
         )
         self.regularization = regularization
         self.rank_tolerance = rank_tolerance
-        self.bound_tolerance = 1e-12
+        self.bound_tolerance = BOUND_TOLERANCE
         self.equality_tolerance = 1e-6
         self.always_qp = always_qp
         self._eye = np.eye(nv)
         self._empty_rows = np.zeros((0, nv))
         self._empty = np.zeros(0)
+        self._inf = np.full(nv, np.inf)  # "no bound" on the step of a reduced level
+        self._minus_inf = -self._inf
 
     def solve(
         self,
@@ -100,10 +110,20 @@ class HierarchicalQp:
         leave no way to satisfy them, the result is ``infeasible`` with zero velocity.
         """
         nv = self.nv
-        G = self._empty_rows if G is None else G
-        h_l = self._empty if h_l is None else h_l
-        h_u = self._empty if h_u is None else h_u
         P_reg, c_reg = self._regularization_terms(regularizer)
+        # What every level shares: the regularisation cost and the limits (no equalities,
+        # the higher levels are eliminated through the null-space basis).
+        base = Qp(
+            P_reg,
+            c_reg,
+            self._empty_rows,
+            self._empty,
+            self._empty_rows if G is None else G,
+            self._empty if h_l is None else h_l,
+            self._empty if h_u is None else h_u,
+            x_l,
+            x_u,
+        )
         null: np.ndarray | None = None  # basis of the free directions; None means all of R^nv
         x = np.zeros(nv)
         statuses: list[str] = []
@@ -121,10 +141,10 @@ class HierarchicalQp:
                 H, g = AN.T @ WAN + null.T @ P_reg @ null, null.T @ grad
             z = None if self.always_qp else self._closed_form(H, g)
             x_new = None if z is None else (x + z if null is None else x + null @ z)
-            if x_new is not None and self._feasible(x_new, x_l, x_u, G, h_l, h_u):
+            if x_new is not None and self._feasible(x_new, base):
                 statuses.append("closed-form")
             else:
-                res = self._qp(i, H, g, null, x, x_l, x_u, G, h_l, h_u)
+                res = self._qp(i, H, g, null, x, base)
                 statuses.append(res.status)
                 if not res.ok:
                     if i == 0:
@@ -133,7 +153,7 @@ class HierarchicalQp:
                 step = res.x if null is None else null @ res.x
                 # Interior-point solutions sit within the solver tolerance of active bounds:
                 # project so that a bound is never exceeded, even by 1e-9.
-                x_new = np.clip(x + step, x_l, x_u)
+                x_new = np.clip(x + step, base.x_l, base.x_u)
             x = x_new
             if i == 0 and hard_first_level:
                 residual = float(np.abs(level.A @ x - level.b)[level.w > 0].max(initial=0.0))
@@ -163,49 +183,41 @@ class HierarchicalQp:
         g: np.ndarray,
         null: np.ndarray | None,
         x: np.ndarray,
-        x_l: np.ndarray,
-        x_u: np.ndarray,
-        G: np.ndarray,
-        h_l: np.ndarray,
-        h_u: np.ndarray,
+        base: Qp,
     ) -> QpResult:
         """The level's QP in the step ``z``: box bounds at the top level, rows below it."""
-        none = self._empty_rows[:, : H.shape[0]]
+        n = H.shape[0]
+        none = self._empty_rows[:, :n]
+        G = base.G
         if null is None:
             gx = G @ x
-            args = (H, g, none, self._empty, G, h_l - gx, h_u - gx, x_l - x, x_u - x)
+            qp = Qp(
+                H, g, none, self._empty, G, base.h_l - gx, base.h_u - gx, base.x_l - x, base.x_u - x
+            )
         else:
             rows = np.vstack([null, G @ null]) if G.shape[0] else null
-            lower = np.concatenate([x_l - x, h_l - G @ x])
-            upper = np.concatenate([x_u - x, h_u - G @ x])
+            lower = np.concatenate([base.x_l - x, base.h_l - G @ x])
+            upper = np.concatenate([base.x_u - x, base.h_u - G @ x])
             # Unbounded directions (the floating base) constrain nothing: leave them out.
             bounded = np.isfinite(lower) | np.isfinite(upper)
             if not bounded.all():
                 rows, lower, upper = rows[bounded], lower[bounded], upper[bounded]
-            free = np.full(H.shape[0], np.inf)
-            args = (H, g, none, self._empty, rows, lower, upper, -free, free)
-        result = self.backend.solve(slot, *args)
+            qp = Qp(H, g, none, self._empty, rows, lower, upper, self._minus_inf[:n], self._inf[:n])
+        result = self.backend.solve(slot, qp)
         if result.ok or self.fallback is None:
             return result
-        retry = self.fallback.solve(slot, *args)
+        retry = self.fallback.solve(slot, qp)
         retry.status = f"{result.status} -> {self.fallback.name} {retry.status}"
         return retry
 
-    def _feasible(
-        self,
-        x: np.ndarray,
-        x_l: np.ndarray,
-        x_u: np.ndarray,
-        G: np.ndarray,
-        h_l: np.ndarray,
-        h_u: np.ndarray,
-    ) -> bool:
+    def _feasible(self, x: np.ndarray, limits: Qp) -> bool:
+        """Whether ``x`` satisfies the bounds and inequality rows of ``limits``."""
         tol = self.bound_tolerance
-        if (x < x_l - tol).any() or (x > x_u + tol).any():
+        if (x < limits.x_l - tol).any() or (x > limits.x_u + tol).any():
             return False
-        if G.shape[0]:
-            gx = G @ x
-            return not ((gx < h_l - tol).any() or (gx > h_u + tol).any())
+        if limits.G.shape[0]:
+            gx = limits.G @ x
+            return not ((gx < limits.h_l - tol).any() or (gx > limits.h_u + tol).any())
         return True
 
     def _regularization_terms(
@@ -215,7 +227,7 @@ class HierarchicalQp:
         if regularizer is None:
             return eps * self._eye, np.zeros(self.nv)
         Aw = regularizer.A * regularizer.w[:, None]
-        P = eps * (regularizer.A.T @ Aw) + 1e-12 * self._eye
+        P = eps * (regularizer.A.T @ Aw) + REGULARIZER_RIDGE * self._eye
         return P, -eps * (Aw.T @ regularizer.b)
 
     def _shrink_null_space(self, null: np.ndarray | None, AN: np.ndarray) -> np.ndarray:

@@ -18,9 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from cartesio_cli.errors import CartesioError
-
-TASK_TYPES = ("Cartesian", "Com", "Postural", "Gaze", "Subtask", "WheelRolling", "CentauroSteering")
-CONSTRAINT_TYPES = ("JointLimits", "VelocityLimits")
+from cartesio_cli.stack.registry import Role, TaskType, task_type
 
 Weight = float | list[float] | dict[str, float]
 
@@ -29,8 +27,11 @@ Weight = float | list[float] | dict[str, float]
 class TaskSpec:
     """One task or constraint as described in a stack (validated for types, not for a robot).
 
+    The common keys are fields; the keys of the type (``distal_link``, ``limits``...) are in
+    ``params``, parsed by the type's :class:`~cartesio_cli.stack.registry.TaskType` record.
     ``lines`` maps each YAML key to its line, so that errors found later, when the task is
-    built against a robot, can still name the file and line.
+    built against a robot, can still name the file and line. Build specs with
+    :func:`cartesio_cli.stack.task_parser.parse_task` (or the builders), which validate them.
     """
 
     label: str
@@ -43,13 +44,7 @@ class TaskSpec:
     remove_indices: list[int] | None = None
     disabled_joints: list[str] | None = None
     enabled_joints: list[str] | None = None
-    base_link: str = "world"
-    distal_link: str | None = None
-    orientation_gain: float = 1.0
-    limits: Any = None
-    bound_scaling: float = 1.0
-    subtask_of: str | None = None
-    params: dict[str, Any] = field(default_factory=dict)  # type-specific keys (wheel tasks)
+    params: dict[str, Any] = field(default_factory=dict)  # the type's keys, parsed
     file: Path | None = None
     line: int | None = None
     lines: dict[str, int] = field(default_factory=dict)
@@ -59,9 +54,30 @@ class TaskSpec:
             self.name = self.label
 
     @property
-    def is_constraint_type(self) -> bool:
-        """Whether this is a bound-type constraint (joint or velocity limits)."""
-        return self.type in CONSTRAINT_TYPES
+    def task_type(self) -> TaskType:
+        """The registry record of this spec's type."""
+        return task_type(self.type)
+
+    @property
+    def is_bound(self) -> bool:
+        """Whether this is a bound constraint (joint or velocity limits), not rows."""
+        return self.task_type.role is Role.BOUND
+
+    @property
+    def base_link(self) -> str:
+        """The frame the task is expressed in (``world`` for types without a base link)."""
+        return str(self.params.get("base_link", "world"))
+
+    @property
+    def distal_link(self) -> str | None:
+        """The link the task moves, for types that have one."""
+        return self.params.get("distal_link")
+
+    @property
+    def parent(self) -> str | None:
+        """The label of the task this one refines (a Subtask's ``task``), if any."""
+        key = self.task_type.parent_key
+        return self.params.get(key) if key else None
 
     def error(self, message: str, key: str | None = None, **kw: Any) -> CartesioError:
         """A :class:`CartesioError` located at this task (and key) in its file."""
@@ -173,7 +189,3 @@ class Problem:
             + self.regularization_tasks
             + self.subtask_parents
         )
-
-    def task_labels(self) -> list[str]:
-        """Labels of every task in the levels, in priority order."""
-        return [t.label for lv in self.levels for t in lv.tasks]

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import pinocchio as pin
 
+from cartesio_cli import validation as rules
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
 from cartesio_cli.tasks.base import Task
 
 
@@ -17,18 +19,18 @@ class CartesianTask(Task):
     scaled by ``orientation_gain``.
     """
 
-    kind = "Cartesian"
+    kind = TaskKind.CARTESIAN
     full_size = 6
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
-        self.distal_id = self.check_link("distal_link", spec.distal_link)
-        self.base_id = self.check_link("base_link", spec.base_link)
+        self.distal_link: str = spec.params["distal_link"]
+        self.base_link: str = spec.params["base_link"]
+        self.distal_id = self.check_link("distal_link", self.distal_link)
+        self.base_id = self.check_link("base_link", self.base_link)
         if self.distal_id == self.base_id:
             raise spec.error("distal_link and base_link are the same frame", "distal_link")
-        self.distal_link = spec.distal_link or ""
-        self.base_link = spec.base_link
-        self.gains[3:] = spec.orientation_gain
+        self.gains[3:] = spec.params["orientation_gain"]
         self.reference = self.current_pose()
         self.velocity_reference = self.v_ff  # the feed-forward twist, written by the interface
 
@@ -56,3 +58,19 @@ class CartesianTask(Task):
         e = self.e
         e[:3] = ref.translation - pose.translation
         e[3:] = pin.log3(ref.rotation @ pose.rotation.T)
+
+
+TASK_TYPE = TaskType(
+    name=TaskKind.CARTESIAN,
+    role=Role.TASK,
+    reference=Reference.POSE,
+    implementation=CartesianTask,
+    keys={
+        "distal_link": Key(rules.name, help="the link whose pose is controlled"),
+        "base_link": Key(rules.name, "world", "the frame the pose is expressed in"),
+        "orientation_gain": Key(
+            lambda v, k: rules.number(v, k, 0.0), 1.0, "gain of the angular rows"
+        ),
+    },
+    summary="a link's 6-D pose relative to a base link",
+)

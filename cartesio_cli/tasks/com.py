@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
 from cartesio_cli.tasks.base import Task
 
 
 class ComTask(Task):
     """Position of the centre of mass in the world; rows x, y, z."""
 
-    kind = "Com"
+    kind = TaskKind.COM
     full_size = 3
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
@@ -22,6 +26,10 @@ class ComTask(Task):
         # Added to the reference by feedback modules (e.g. a stabilizer); not commanded.
         self.reference_offset = np.zeros(3)
 
+    def current_position(self) -> np.ndarray:
+        """The centre of mass now (world)."""
+        return self.robot.com()
+
     def reset_reference(self) -> None:
         self.reference = self.robot.com()
         self.velocity_reference[:] = 0.0
@@ -29,3 +37,19 @@ class ComTask(Task):
     def compute(self) -> None:
         self.J[:] = self.robot.com_jacobian()
         self.e[:] = self.reference + self.reference_offset - self.robot.com()
+
+
+def _world_only(value: Any, key: str) -> str:
+    if value != "world":
+        raise CartesioError("a Com task is expressed in 'world' only")
+    return "world"
+
+
+TASK_TYPE = TaskType(
+    name=TaskKind.COM,
+    role=Role.TASK,
+    reference=Reference.POINT,
+    implementation=ComTask,
+    keys={"base_link": Key(_world_only, "world", "always 'world' (CartesI/O accepts the key)")},
+    summary="the centre of mass's position in the world",
+)

@@ -1,34 +1,12 @@
-"""Build task objects from their specs, checked against a robot."""
+"""Build task objects from their specs, checked against a robot (classes from the registry)."""
 
 from __future__ import annotations
 
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Role
 from cartesio_cli.tasks.base import Task
-from cartesio_cli.tasks.cartesian import CartesianTask
-from cartesio_cli.tasks.com import ComTask
-from cartesio_cli.tasks.gaze import GazeTask
-from cartesio_cli.tasks.limits import (
-    BoundConstraint,
-    JointLimitsConstraint,
-    VelocityLimitsConstraint,
-)
-from cartesio_cli.tasks.postural import PosturalTask
-from cartesio_cli.tasks.subtask import Subtask
-from cartesio_cli.tasks.wheels import SteeringTask, WheelRollingTask
-
-TASK_CLASSES: dict[str, type[Task]] = {
-    "Cartesian": CartesianTask,
-    "Com": ComTask,
-    "Postural": PosturalTask,
-    "Gaze": GazeTask,
-    "WheelRolling": WheelRollingTask,
-    "CentauroSteering": SteeringTask,
-}
-BOUND_CLASSES: dict[str, type[BoundConstraint]] = {
-    "JointLimits": JointLimitsConstraint,
-    "VelocityLimits": VelocityLimitsConstraint,
-}
+from cartesio_cli.tasks.limits import BoundConstraint
 
 
 class TaskFactory:
@@ -43,17 +21,18 @@ class TaskFactory:
         """The task object for ``spec`` (created on first use)."""
         if spec.label in self.tasks:
             return self.tasks[spec.label]
-        if spec.type == "Subtask":
-            assert spec.subtask_of is not None
-            parent = self.task(self.specs[spec.subtask_of])
-            made: Task = Subtask(spec, self.robot, parent)
-        elif spec.type in TASK_CLASSES:
-            made = TASK_CLASSES[spec.type](spec, self.robot)
-        else:
+        record = spec.task_type
+        if record.role is not Role.TASK:
             raise spec.error(f"a {spec.type} is a bound constraint, not a task", "type")
+        if record.parent_key is not None:
+            parent = self.task(self.specs[spec.params[record.parent_key]])
+            made: Task = record.implementation(spec, self.robot, parent)
+        else:
+            made = record.implementation(spec, self.robot)
         self.tasks[spec.label] = made
         return made
 
     def bound(self, spec: TaskSpec) -> BoundConstraint:
-        """The bound constraint object for a JointLimits/VelocityLimits spec."""
-        return BOUND_CLASSES[spec.type](spec, self.robot)
+        """The bound constraint object of a bound-type spec (joint or velocity limits)."""
+        made: BoundConstraint = spec.task_type.implementation(spec, self.robot)
+        return made

@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli import validation as rules
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
 from cartesio_cli.tasks.base import Task
 
 
@@ -17,15 +19,15 @@ class GazeTask(Task):
     (as in CartesI/O); rotations about the gaze axis are left free.
     """
 
-    kind = "Gaze"
+    kind = TaskKind.GAZE
     full_size = 2
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
-        self.distal_id = self.check_link("distal_link", spec.distal_link)
-        self.base_id = self.check_link("base_link", spec.base_link)
-        self.distal_link = spec.distal_link or ""
-        self.base_link = spec.base_link
+        self.distal_link: str = spec.params["distal_link"]
+        self.base_link: str = spec.params["base_link"]
+        self.distal_id = self.check_link("distal_link", self.distal_link)
+        self.base_id = self.check_link("base_link", self.base_link)
         self.reference = pin.SE3.Identity()
         self.reset_reference()
         self.velocity_reference = np.zeros(6)
@@ -52,3 +54,16 @@ class GazeTask(Task):
         jac = self.robot.jacobian(self.distal_id, self.base_id)[3:]
         self.J[:] = plane @ jac
         self.e[:] = plane @ rot_err
+
+
+TASK_TYPE = TaskType(
+    name=TaskKind.GAZE,
+    role=Role.TASK,
+    reference=Reference.GAZE,
+    implementation=GazeTask,
+    keys={
+        "distal_link": Key(rules.name, help="the link whose x axis looks at the target"),
+        "base_link": Key(rules.name, "world", "the frame the target point is expressed in"),
+    },
+    summary="point a link's x axis at a target point",
+)

@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
 from cartesio_cli.tasks.base import floating_base_mask
+
+#: Fastest joint velocity limit a stack may set (rad/s, m/s): a wheel at 100 rad/s is fast.
+MAX_JOINT_VELOCITY = 1e3
 
 
 class BoundConstraint:
@@ -36,13 +44,13 @@ class BoundConstraint:
 class JointLimitsConstraint(BoundConstraint):
     """Keep joint positions within limits: ``s (q_min - q)/dt <= v <= s (q_max - q)/dt``."""
 
-    kind = "JointLimits"
+    kind = TaskKind.JOINT_LIMITS
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
         self.q_lower = robot.q_lower.copy()
         self.q_upper = robot.q_upper.copy()
-        limits: dict[str, tuple[float, float]] = spec.limits or {}
+        limits: dict[str, tuple[float, float]] = spec.params["limits"]
         limited = set(robot.limited_v.tolist())
         for joint, (lo, hi) in limits.items():
             iv = self._dof(joint)
@@ -54,7 +62,7 @@ class JointLimitsConstraint(BoundConstraint):
 
     def apply(self, lb: np.ndarray, ub: np.ndarray, dt: float) -> None:
         q = self.robot.q[self.q_idx]
-        s = self.spec.bound_scaling / dt
+        s = self.spec.params["bound_scaling"] / dt
         iv = self.v_idx
         lb[iv] = np.maximum(lb[iv], s * (self.q_lower[iv] - q))
         ub[iv] = np.minimum(ub[iv], s * (self.q_upper[iv] - q))
@@ -63,12 +71,12 @@ class JointLimitsConstraint(BoundConstraint):
 class VelocityLimitsConstraint(BoundConstraint):
     """``|v| <= s * v_max`` for every actuated joint (the floating base is free)."""
 
-    kind = "VelocityLimits"
+    kind = TaskKind.VELOCITY_LIMITS
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
         v_max = robot.v_max.copy()
-        limits = spec.limits
+        limits = spec.params["limits"]
         actuated = ~floating_base_mask(robot)
         if isinstance(limits, float):
             v_max[actuated] = limits
@@ -76,8 +84,71 @@ class VelocityLimitsConstraint(BoundConstraint):
             for joint, value in limits.items():
                 v_max[self._dof(joint)] = value
         v_max[~actuated] = np.inf
-        self.v_max = v_max * spec.bound_scaling
+        self.v_max = v_max * spec.params["bound_scaling"]
 
     def apply(self, lb: np.ndarray, ub: np.ndarray, dt: float) -> None:
         np.maximum(lb, -self.v_max, out=lb)
         np.minimum(ub, self.v_max, out=ub)
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _position_limits(value: Any, key: str) -> dict[str, tuple[float, float]]:
+    if not isinstance(value, dict):
+        raise CartesioError(f"expected a joint -> [min, max] map, got {rules.quote(value)}")
+    out: dict[str, tuple[float, float]] = {}
+    for joint, pair in value.items():
+        if (
+            not (isinstance(pair, list) and len(pair) == 2 and all(_finite(x) for x in pair))
+            or not pair[0] <= pair[1]
+        ):
+            raise CartesioError(
+                f"joint '{joint}': expected [min, max] with min <= max, got {rules.quote(pair)}"
+            )
+        out[str(joint)] = (float(pair[0]), float(pair[1]))
+    return out
+
+
+def _velocity_limits(value: Any, key: str) -> float | dict[str, float] | None:
+    def positive(x: Any) -> bool:
+        return _finite(x) and 0 < x <= MAX_JOINT_VELOCITY
+
+    if positive(value):
+        return float(value)
+    if isinstance(value, dict) and all(positive(v) for v in value.values()):
+        return {str(k): float(v) for k, v in value.items()}
+    raise CartesioError(
+        f"expected a finite positive number (rad/s or m/s, at most {MAX_JOINT_VELOCITY:g}) "
+        f"or a joint -> limit map, got {rules.quote(value)}"
+    )
+
+
+BOUND_SCALING = Key(
+    lambda v, k: rules.number(v, k, 0.0, 1.0),
+    1.0,
+    "fraction of the distance to a limit (or of the velocity limit) usable in one period",
+)
+JOINT_LIMITS_TYPE = TaskType(
+    name=TaskKind.JOINT_LIMITS,
+    role=Role.BOUND,
+    reference=Reference.NONE,
+    implementation=JointLimitsConstraint,
+    keys={
+        "limits": Key(_position_limits, {}, "joint -> [min, max] overriding the URDF's"),
+        "bound_scaling": BOUND_SCALING,
+    },
+    summary="joint position limits as velocity bounds",
+)
+VELOCITY_LIMITS_TYPE = TaskType(
+    name=TaskKind.VELOCITY_LIMITS,
+    role=Role.BOUND,
+    reference=Reference.NONE,
+    implementation=VelocityLimitsConstraint,
+    keys={
+        "limits": Key(_velocity_limits, None, "one limit for every joint, or joint -> limit"),
+        "bound_scaling": BOUND_SCALING,
+    },
+    summary="joint velocity limits as bounds",
+)

@@ -6,6 +6,7 @@ import numpy as np
 
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Reference, Role, TaskKind, TaskType
 from cartesio_cli.tasks.base import Task, floating_base_mask
 
 
@@ -16,7 +17,7 @@ class PosturalTask(Task):
     ``enabled_joints`` (a posture should not pull the base back to where it started).
     """
 
-    kind = "Postural"
+    kind = TaskKind.POSTURAL
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         self.full_size = robot.nv
@@ -48,3 +49,13 @@ class PosturalTask(Task):
 
     def compute(self) -> None:
         self.e[:] = self.robot.difference(self.robot.q, self.reference)
+
+
+TASK_TYPE = TaskType(
+    name=TaskKind.POSTURAL,
+    role=Role.TASK,
+    reference=Reference.POSTURE,
+    implementation=PosturalTask,
+    rows_are_joints=True,
+    summary="joint positions towards a reference posture",
+)

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+from cartesio_cli import validation as rules
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
 from cartesio_cli.tasks.base import Task
 
 
 class Subtask(Task):
     """Rows ``indices`` of a parent task; shares the parent's Jacobian, error and reference."""
 
-    kind = "Subtask"
+    kind = TaskKind.SUBTASK
 
     def __init__(self, spec: TaskSpec, robot: RobotModel, parent: Task) -> None:
         self.parent = parent
@@ -21,3 +23,20 @@ class Subtask(Task):
 
     def compute(self) -> None:
         self.parent.refresh(self._tick)
+
+
+def _needs_indices(spec: TaskSpec) -> None:
+    if spec.indices is None:
+        raise spec.error("a Subtask needs 'indices'", "indices")
+
+
+TASK_TYPE = TaskType(
+    name=TaskKind.SUBTASK,
+    role=Role.TASK,
+    reference=Reference.NONE,
+    implementation=Subtask,
+    keys={"task": Key(rules.name, help="the label of the task whose rows it takes")},
+    parent_key="task",
+    check=_needs_indices,
+    summary="some rows of another task, at their own priority",
+)

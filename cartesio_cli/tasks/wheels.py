@@ -25,41 +25,33 @@ at the centre of the tread (true of URDFs built the usual way); ``wheel_radius``
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from cartesio_cli import validation as rules
+from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.validation import quote
 
 __all__ = [
-    "ROLLING_KEYS",
-    "STEERING_KEYS",
-    "WHEEL_TASK_TYPES",
+    "ROLLING_TYPE",
+    "STEERING_TYPE",
     "SteeringParams",
     "SteeringTask",
     "VelocitySource",
     "WheelRollingParams",
     "WheelRollingTask",
-    "make_wheel_task",
-    "parse_wheel_params",
-    "wheel_spec",
 ]
 
-ROLLING_KEYS = ("wheel_name", "wheel_radius", "contact_plane_normal", "include_z_axis")
-STEERING_KEYS = (
-    "wheel_name",
-    "max_steering_speed",
-    "deadzone",
-    "hysteresis",
-    "hysteresis_comparator",
-    "contact_plane_normal",
-)
-WHEEL_TASK_TYPES = ("WheelRolling", "CentauroSteering")
+#: A steering joint's axis is within ~25° of the contact normal (cos 25° ≈ 0.9): a yaw axis,
+#: whereas the legs' pitch and the wheel's spin axes are near-perpendicular to the normal.
+STEERING_AXIS_COS = 0.9
 
 VelocitySource = Callable[[float, int], "np.ndarray | None"]
 """``source(dt, tick)`` -> desired world velocity (3,) of a wheel's contact point, or None."""
@@ -80,7 +72,7 @@ def _normalized(v: np.ndarray) -> np.ndarray:
     return v / max(math.sqrt(float(v @ v)), 1e-12)
 
 
-def _unit_normal(spec: TaskSpec, value: Any) -> tuple[float, float, float]:
+def _unit_normal(value: Any, key: str) -> tuple[float, float, float]:
     ok = (
         isinstance(value, list | tuple)
         and len(value) == 3
@@ -88,53 +80,46 @@ def _unit_normal(spec: TaskSpec, value: Any) -> tuple[float, float, float]:
     )
     norm = float(np.linalg.norm(value)) if ok else 0.0
     if not ok or not math.isfinite(norm) or norm < 1e-9:
-        raise spec.error(
-            f"expected a non-zero 3-vector, got {quote(value)}", "contact_plane_normal"
-        )
+        raise CartesioError(f"expected a non-zero 3-vector, got {quote(value)}")
     n = np.asarray(value, dtype=float) / norm
     return (float(n[0]), float(n[1]), float(n[2]))
 
 
-def _positive(spec: TaskSpec, raw: Mapping[str, Any], key: str, default: float) -> float:
-    value = raw.get(key, default)
+def _positive(value: Any, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise spec.error(f"expected a positive number, got {quote(value)}", key)
+        raise CartesioError(f"expected a positive number, got {quote(value)}")
     if not math.isfinite(value):
-        raise spec.error(f"expected a finite number, got {quote(value)}", key)
+        raise CartesioError(f"expected a finite number, got {quote(value)}")
     return float(value)
 
 
-def _wheel_name(spec: TaskSpec, raw: Mapping[str, Any]) -> str:
-    name = raw.get("wheel_name")
-    if not isinstance(name, str) or not name:
-        raise spec.error(f"a {spec.type} task needs 'wheel_name' (a link name)", "wheel_name")
-    return name
+def _non_negative(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+        raise CartesioError(f"expected a number >= 0, got {quote(value)}")
+    if not math.isfinite(value):
+        raise CartesioError(f"expected a finite number, got {quote(value)}")
+    return float(value)
+
+
+def _interval(value: Any, key: str) -> tuple[float, float]:
+    if not (
+        isinstance(value, list | tuple)
+        and len(value) == 2
+        and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
+        and value[0] <= value[1]
+    ):
+        raise CartesioError(f"expected [low, high], got {quote(value)}")
+    return (float(value[0]), float(value[1]))
 
 
 @dataclass(frozen=True)
 class WheelRollingParams:
-    """Keys of a ``WheelRolling`` task."""
+    """Keys of a ``WheelRolling`` task (see :data:`ROLLING_TYPE`)."""
 
     wheel_name: str
     wheel_radius: float
     contact_plane_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
     include_z_axis: bool = False
-
-    @classmethod
-    def from_raw(cls, spec: TaskSpec, raw: Mapping[str, Any]) -> WheelRollingParams:
-        """Validate the YAML keys (types only; names are checked against the robot later)."""
-        _check_keys(spec, raw, ROLLING_KEYS)
-        if "wheel_radius" not in raw:
-            raise spec.error("a WheelRolling task needs 'wheel_radius' (metres)", "wheel_radius")
-        include_z = raw.get("include_z_axis", False)
-        if not isinstance(include_z, bool):
-            raise spec.error(f"expected true or false, got {quote(include_z)}", "include_z_axis")
-        return cls(
-            wheel_name=_wheel_name(spec, raw),
-            wheel_radius=_positive(spec, raw, "wheel_radius", 0.0),
-            contact_plane_normal=_unit_normal(spec, raw.get("contact_plane_normal", (0, 0, 1))),
-            include_z_axis=include_z,
-        )
 
 
 @dataclass(frozen=True)
@@ -153,68 +138,25 @@ class SteeringParams:
     contact_plane_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     @classmethod
-    def from_raw(cls, spec: TaskSpec, raw: Mapping[str, Any]) -> SteeringParams:
-        """Validate the YAML keys (CartesI/O's ``hysteresis_comparator`` pair is accepted)."""
-        _check_keys(spec, raw, STEERING_KEYS)
-        hysteresis = raw.get("hysteresis", 0.2)
-        if "hysteresis_comparator" in raw:
-            pair = raw["hysteresis_comparator"]
-            if not (
-                isinstance(pair, list | tuple)
-                and len(pair) == 2
-                and all(isinstance(x, int | float) for x in pair)
-                and pair[0] <= pair[1]
-            ):
-                raise spec.error(
-                    f"expected [low, high], got {quote(pair)}", "hysteresis_comparator"
-                )
-            hysteresis = float(pair[1] - pair[0])
-        if isinstance(hysteresis, bool) or not isinstance(hysteresis, int | float):
-            raise spec.error(f"expected a number >= 0, got {quote(hysteresis)}", "hysteresis")
-        if not 0 <= hysteresis < math.pi:
-            raise spec.error(f"expected a number in [0, pi), got {quote(hysteresis)}", "hysteresis")
-        deadzone = raw.get("deadzone", 0.01)
-        if isinstance(deadzone, bool) or not isinstance(deadzone, int | float) or deadzone < 0:
-            raise spec.error(f"expected a number >= 0 (m/s), got {quote(deadzone)}", "deadzone")
-        return cls(
-            wheel_name=_wheel_name(spec, raw),
-            max_steering_speed=_positive(spec, raw, "max_steering_speed", 3.0),
-            deadzone=float(deadzone),
-            hysteresis=float(hysteresis),
-            contact_plane_normal=_unit_normal(spec, raw.get("contact_plane_normal", (0, 0, 1))),
+    def of(cls, spec: TaskSpec) -> SteeringParams:
+        """The parameters of a parsed spec (CartesI/O's ``hysteresis_comparator`` pair, when
+        given, sets ``hysteresis`` to its width)."""
+        keys = dict(spec.params)
+        pair = keys.pop("hysteresis_comparator")
+        if pair is not None:
+            keys["hysteresis"] = pair[1] - pair[0]
+        return cls(**keys)
+
+
+def _check_hysteresis(spec: TaskSpec) -> None:
+    hysteresis = SteeringParams.of(spec).hysteresis
+    if not 0 <= hysteresis < math.pi:
+        key = (
+            "hysteresis"
+            if spec.params["hysteresis_comparator"] is None
+            else "hysteresis_comparator"
         )
-
-
-def _check_keys(spec: TaskSpec, raw: Mapping[str, Any], allowed: tuple[str, ...]) -> None:
-    for key in raw:
-        if key not in allowed:
-            raise spec.error(
-                f"unknown key for a {spec.type} task (known: {', '.join(allowed)})", key
-            )
-
-
-def parse_wheel_params(
-    spec: TaskSpec, raw: Mapping[str, Any]
-) -> WheelRollingParams | SteeringParams:
-    """The validated type-specific keys of a wheel task spec (``raw``: those keys only)."""
-    if spec.type == "WheelRolling":
-        return WheelRollingParams.from_raw(spec, raw)
-    if spec.type == "CentauroSteering":
-        return SteeringParams.from_raw(spec, raw)
-    raise spec.error(f"'{spec.type}' is not a wheel task type", "type")
-
-
-def wheel_spec(label: str, kind: str, **keys: Any) -> TaskSpec:
-    """A wheel task spec built in code: common keys go to the spec, the others to ``params``.
-
-    ``wheel_spec("Rolling1", "WheelRolling", wheel_name="wheel_1", wheel_radius=0.124)``.
-    """
-    common = {"name", "active", "lambda_", "weight", "indices", "remove_indices"}
-    spec = TaskSpec(label=label, type=kind, **{k: v for k, v in keys.items() if k in common})
-    params = {k: v for k, v in keys.items() if k not in common}
-    parse_wheel_params(spec, params)  # validate now
-    spec.params = params
-    return spec
+        raise spec.error(f"expected a number in [0, pi), got {quote(hysteresis)}", key)
 
 
 # --------------------------------------------------------------------------- geometry
@@ -262,12 +204,10 @@ class WheelRollingTask(Task):
     :attr:`rows_world` holds those directions (world frame) after each :meth:`compute`.
     """
 
-    kind = "WheelRolling"
+    kind = TaskKind.WHEEL_ROLLING
 
-    def __init__(
-        self, spec: TaskSpec, robot: RobotModel, params: WheelRollingParams | None = None
-    ) -> None:
-        self.params = params or WheelRollingParams.from_raw(spec, spec.params)
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        self.params = WheelRollingParams(**spec.params)
         self.full_size = 3 if self.params.include_z_axis else 2
         super().__init__(spec, robot)
         self.wheel = _Wheel(self, self.params.wheel_name, self.params.contact_plane_normal)
@@ -289,11 +229,6 @@ class WheelRollingTask(Task):
         np.matmul(directions, contact_jacobian, out=self.J)
         self.e[:] = 0.0
 
-    def slip(self, v: np.ndarray) -> np.ndarray:
-        """Contact-point velocity [rolling, lateral (, normal)] that ``v`` would produce."""
-        self.compute()
-        return self.J @ v
-
 
 class SteeringTask(Task):
     """Drive the steering joint above a wheel towards the heading of its desired velocity.
@@ -305,17 +240,13 @@ class SteeringTask(Task):
     waist reference asks for instead, so the wheels turn before the waist is asked to move.
     """
 
-    kind = "CentauroSteering"
+    kind = TaskKind.CENTAURO_STEERING
     full_size = 1
 
     def __init__(
-        self,
-        spec: TaskSpec,
-        robot: RobotModel,
-        params: SteeringParams | None = None,
-        velocity_source: VelocitySource | None = None,
+        self, spec: TaskSpec, robot: RobotModel, velocity_source: VelocitySource | None = None
     ) -> None:
-        self.params = params or SteeringParams.from_raw(spec, spec.params)
+        self.params = SteeringParams.of(spec)
         super().__init__(spec, robot)
         self.wheel = _Wheel(self, self.params.wheel_name, self.params.contact_plane_normal)
         self.steering_joint, self.steering_dof = self._steering_joint()
@@ -341,7 +272,9 @@ class SteeringTask(Task):
             joint = model.joints[joint_id]
             if joint.nv == 1:
                 axis = jacobian[3:, joint.idx_v]
-                if abs(float(axis @ self.wheel.normal)) > 0.9 * float(np.linalg.norm(axis)):
+                if abs(float(axis @ self.wheel.normal)) > STEERING_AXIS_COS * float(
+                    np.linalg.norm(axis)
+                ):
                     return str(model.names[joint_id]), int(joint.idx_v)
             joint_id = int(model.parents[joint_id])
         raise self.spec.error(
@@ -427,10 +360,33 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-def make_wheel_task(spec: TaskSpec, robot: RobotModel) -> Task:
-    """The task object of a ``WheelRolling`` or ``CentauroSteering`` spec."""
-    if spec.type == "WheelRolling":
-        return WheelRollingTask(spec, robot)
-    if spec.type == "CentauroSteering":
-        return SteeringTask(spec, robot)
-    raise spec.error(f"'{spec.type}' is not a wheel task type", "type")
+_NORMAL = Key(_unit_normal, (0.0, 0.0, 1.0), "the ground's normal (world)")
+ROLLING_TYPE = TaskType(
+    name=TaskKind.WHEEL_ROLLING,
+    role=Role.TASK,
+    reference=Reference.NONE,
+    implementation=WheelRollingTask,
+    keys={
+        "wheel_name": Key(rules.name, help="the link spinning with the wheel, origin on its axis"),
+        "wheel_radius": Key(_positive, help="metres"),
+        "contact_plane_normal": _NORMAL,
+        "include_z_axis": Key(rules.boolean, False, "also a row along the contact normal"),
+    },
+    summary="a wheel rolls without slipping",
+)
+STEERING_TYPE = TaskType(
+    name=TaskKind.CENTAURO_STEERING,
+    role=Role.TASK,
+    reference=Reference.NONE,
+    implementation=SteeringTask,
+    keys={
+        "wheel_name": Key(rules.name, help="the wheel link below the steering joint"),
+        "max_steering_speed": Key(_positive, 3.0, "rad/s"),
+        "deadzone": Key(_non_negative, 0.01, "m/s of wheel speed below which steering holds"),
+        "hysteresis": Key(_non_negative, 0.2, "rad saved before reversing the rolling sense"),
+        "hysteresis_comparator": Key(_interval, None, "CartesI/O's [low, high]: its width"),
+        "contact_plane_normal": _NORMAL,
+    },
+    check=_check_hysteresis,
+    summary="the steering joint turns a wheel towards where it is asked to move",
+)

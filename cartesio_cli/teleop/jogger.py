@@ -14,9 +14,8 @@ import numpy as np
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.repl.streaming import velocity_sender
+from cartesio_cli.stack.registry import reference_of
 from cartesio_cli.teleop.keymap import ANGULAR_RATIO, SPEEDS, speed_step, twist
-
-JOGGABLE = ("Cartesian", "Com", "Gaze")
 
 
 class Jogger:
@@ -30,7 +29,7 @@ class Jogger:
         self.client = client
         names = list(tasks) if tasks else client.get_task_list()
         kinds = {n: client.get_task(n).kind for n in names}
-        self.tasks = [n for n in names if kinds[n] in JOGGABLE]
+        self.tasks = [n for n in names if reference_of(kinds[n]).moves_in_space]
         if not self.tasks:
             raise CartesioError(
                 "no task to jog: teleoperation moves Cartesian, Com and Gaze tasks "

@@ -18,6 +18,7 @@ import pinocchio as pin
 
 from cartesio_cli.repl.streaming import pose_sender
 from cartesio_cli.runtime.snapshot import TaskSnapshot
+from cartesio_cli.stack.registry import Reference, reference_of
 from cartesio_cli.viz.kinematics import FrameKinematics
 from cartesio_cli.viz.sender import Sender
 
@@ -61,7 +62,8 @@ class TaskMarker:
         self.client = client
         self.sender = sender
         self.kinematics = kinematics
-        self.position_only = kind in ("Com", "Gaze")
+        self.reference_kind = reference_of(kind)
+        self.position_only = self.reference_kind.position_only
         self.mode = CONTINUOUS
         self.waypoints: list[tuple[float, pin.SE3]] = []
         self._nodes: list[Any] = []
@@ -112,7 +114,7 @@ class TaskMarker:
         """Send the marker's pose as the task's reference (through the sender)."""
         pose = self.marker_in_base()
         proxy = self.client.get_task(self.name)
-        if self.kind == "Com":
+        if self.reference_kind is Reference.POINT:
             position = pose.translation.copy()
             self.sender.post(f"{self.name}:pose", lambda: proxy.set_position_reference(position))
         else:

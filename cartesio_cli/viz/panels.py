@@ -14,6 +14,7 @@ import numpy as np
 
 from cartesio_cli.repl.streaming import posture_sender
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
+from cartesio_cli.stack.registry import Reference
 from cartesio_cli.viz.kinematics import FrameKinematics
 from cartesio_cli.viz.markers import CONTINUOUS, WAYPOINTS, TaskMarker
 from cartesio_cli.viz.sender import Sender
@@ -58,7 +59,7 @@ class TaskPanel:
             self.active = gui.add_checkbox("active", task.active)
             self.mode = gui.add_dropdown("mode", MODES, initial_value=task.control_mode)
             self.base: Any = None
-            if task.kind == "Cartesian":
+            if task.reference_kind is Reference.POSE:
                 options = [link for link in links if link != task.distal_link]
                 if task.base_link not in options:
                     options.insert(0, task.base_link)

@@ -23,6 +23,7 @@ from cartesio_cli.repl.connection import Link
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.client import CartesianClient, LocalTransport
 from cartesio_cli.runtime.runner import RealtimeRunner
+from cartesio_cli.stack.registry import Reference
 from cartesio_cli.viz.kinematics import FrameKinematics
 from cartesio_cli.viz.markers import TaskMarker
 from cartesio_cli.viz.panels import PosturalPanel, StatusPanel, TaskPanel
@@ -30,7 +31,6 @@ from cartesio_cli.viz.robot_view import RobotView
 from cartesio_cli.viz.sender import Sender
 
 REFRESH_PERIOD = 1.0 / 20.0  # s
-MARKED_KINDS = ("Cartesian", "Com", "Gaze")
 
 
 def is_loopback(host: str) -> bool:
@@ -192,7 +192,7 @@ class Page:
         links = kinematics.links() if self.kinematics is not None else ["world"]
         for task in snapshot.tasks.values():
             expand = len(self.panels) < 2  # a long stack: open the first two, fold the rest
-            if task.kind in MARKED_KINDS and task.reference is not None:
+            if task.reference_kind.moves_in_space and task.reference is not None:
                 marker = TaskMarker(
                     self.server,
                     task.name,
@@ -214,7 +214,7 @@ class Page:
                     self.status.notify,
                     expand,
                 )
-            elif task.kind == "Postural" and self.kinematics is not None:
+            elif task.reference_kind is Reference.POSTURE and self.kinematics is not None:
                 self.postural[task.name] = PosturalPanel(
                     self.server, task, self.client, self.sender, self.kinematics, expand
                 )
