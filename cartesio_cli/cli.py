@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.tree import Tree
 
+from cartesio_cli.backends.base import simulation_of
 from cartesio_cli.behave.cli import behave
 from cartesio_cli.cli_options import (
     DEFAULT_WEB_HOST,
@@ -19,24 +20,24 @@ from cartesio_cli.cli_options import (
     BagStorageOpt,
     DomainOpt,
     DurationOpt,
-    FloatingOpt,
-    HomeOpt,
+    FeedbackOpt,
     NoRecordOpt,
+    PacedOpt,
     RateOpt,
     RecordOpt,
-    RobotOpt,
+    RosOpt,
     SnapshotOpt,
-    SrdfOpt,
     StackArg,
     StackDirOpt,
     SubnetOpt,
-    UrdfOpt,
     VideoOpt,
+    ViewerOpt,
     WebHostOpt,
     WebOpt,
     WebPortOpt,
     exclusive,
     output_path,
+    robot_options,
     stack_folders,
 )
 from cartesio_cli.entry import run_app
@@ -48,10 +49,11 @@ from cartesio_cli.stack.loader import load_problem
 from cartesio_cli.teleop.command import teleop
 
 if TYPE_CHECKING:
-    from cartesio_cli.controllers.ik import IkController
+    from cartesio_cli.interface.base import CartesianInterface
     from cartesio_cli.robot.model import RobotModel
+    from cartesio_cli.robot.source import RobotSource
     from cartesio_cli.runtime.loop import RunStats
-    from cartesio_cli.session import RobotSource, Session
+    from cartesio_cli.session import Session
     from cartesio_cli.stack.problem import Problem
     from cartesio_cli.tasks.base import Task
 
@@ -63,20 +65,6 @@ app = typer.Typer(
 )
 console = Console()
 err_console = Console(stderr=True)
-
-
-def _source(
-    robot: Path | None, urdf: str | None, srdf: str | None, floating: bool, home: str | None
-) -> RobotSource:
-    exclusive(robot=robot, urdf=urdf)
-    if urdf is None and (srdf is not None or floating or home is not None):
-        given = [
-            f for f, v in (("--srdf", srdf), ("--floating-base", floating), ("--home", home)) if v
-        ]
-        raise CartesioError(f"{', '.join(given)} only apply with --urdf")
-    from cartesio_cli.session import RobotSource
-
-    return RobotSource(robot_file=robot, urdf=urdf, srdf=srdf, floating_base=floating, home=home)
 
 
 def _print_warnings(problem: Problem) -> None:
@@ -100,22 +88,23 @@ def _describe(task: Task) -> str:
     return "  ".join(parts)
 
 
-def _hierarchy(problem: Problem, robot: RobotModel, controller: IkController) -> Tree:
+def _hierarchy(problem: Problem, robot: RobotModel, controller: CartesianInterface) -> Tree:
     base = "floating base" if robot.floating_base else "fixed base"
     tree = Tree(
         f"[bold]{problem.source or 'stack'}[/] — robot [bold]{robot.config.name}[/] "
         f"({base}, {len(robot.joint_names)} joints, nv {robot.nv})"
     )
-    for i, level in enumerate(controller.levels):
+    hierarchy = controller.hierarchy()
+    for i, level in enumerate(hierarchy.levels):
         branch = tree.add(f"[magenta]level {i}[/] (priority {'highest' if i == 0 else i})")
         for task in level:
             branch.add(_describe(task))
-    if controller.equalities or controller.bounds:
+    if hierarchy.equalities or hierarchy.bounds:
         branch = tree.add("[magenta]constraints[/]")
-        for task in controller.equalities:
+        for task in hierarchy.equalities:
             branch.add(_describe(task) + "  [dim](equality)[/]")
-        for bound in controller.bounds:
-            branch.add(f"[bold]{bound.label}[/]  [cyan]{bound.kind}[/]  [dim](bounds)[/]")
+        for label, kind in hierarchy.bounds:
+            branch.add(f"[bold]{label}[/]  [cyan]{kind}[/]  [dim](bounds)[/]")
     options = problem.solver_options
     tree.add(
         f"[magenta]solver[/] ihqp on {options.back_end}, regularization {options.regularization:g}"
@@ -124,14 +113,8 @@ def _hierarchy(problem: Problem, robot: RobotModel, controller: IkController) ->
 
 
 @app.command()
-def check(
-    stack: StackArg,
-    robot: RobotOpt = None,
-    urdf: UrdfOpt = None,
-    srdf: SrdfOpt = None,
-    floating_base: FloatingOpt = False,
-    home: HomeOpt = None,
-) -> None:
+@robot_options
+def check(stack: StackArg, robot: RobotSource | None = None) -> None:
     """Validate a stack against its robot and print its hierarchy.
 
     The same validation as ``run`` (it builds the same session, on the kinematic backend),
@@ -140,7 +123,7 @@ def check(
     problem = load_problem(stack)  # a malformed file is refused before the runtime loads
     from cartesio_cli.session import Session
 
-    session = Session.build(problem, _source(robot, urdf, srdf, floating_base, home))
+    session = Session.build(problem, robot)
     _print_warnings(session.problem)
     try:
         from cartesio_cli.backends.mujoco_scene import scene_objects_from_list
@@ -180,7 +163,7 @@ def _summary(session: Session, stats: RunStats, duration: float, rate: float) ->
     table.add_column("type")
     table.add_column("position / error", justify="right")
     table.add_column("orientation", justify="right")
-    for i, level in enumerate(session.controller.levels):
+    for i, level in enumerate(session.controller.hierarchy().levels):
         for task in level:
             table.add_row(str(i), task.label, task.spec.type, *_error_columns(task))
     console.print(table)
@@ -205,11 +188,6 @@ def _summary(session: Session, stats: RunStats, duration: float, rate: float) ->
         console.print("[green]solver: every tick solved[/]")
 
 
-def _pacing_summary(pacer: Any) -> None:
-    """Wall-clock timing of a ``--realtime`` run (period jitter, late ticks)."""
-    console.print(f"wall clock: {pacer.timing.describe()}; {pacer.late} ticks late")
-
-
 def _simulation_summary(session: Session) -> None:
     """How closely the simulated robot follows the IK (Cartesian tasks on world frames)."""
     from cartesio_cli.tasks.cartesian import CartesianTask
@@ -218,7 +196,7 @@ def _simulation_summary(session: Session) -> None:
     table = Table(title="simulation: measured link vs IK reference")
     table.add_column("task")
     table.add_column("position error", justify="right")
-    for task in session.controller.tasks.values():
+    for task in session.controller.hierarchy().tasks():
         if isinstance(task, CartesianTask) and task.base_link == "world" and min(task.rows) < 3:
             try:
                 measured = sim.body_pose(task.distal_link)
@@ -237,39 +215,28 @@ def _violations(count: int) -> str:
 
 
 @app.command()
+@robot_options
 def run(
     stack: StackArg,
     duration: DurationOpt = None,
     rate: RateOpt = 1000.0,
     backend: BackendOpt = "kinematic",
-    feedback: Annotated[
-        bool, typer.Option("--feedback", help="Feed the measured state back (closed loop).")
-    ] = False,
-    realtime: Annotated[
-        bool, typer.Option("--realtime", help="Pace the loop to wall-clock time.")
-    ] = False,
-    viewer: Annotated[
-        bool, typer.Option("--viewer", help="Open MuJoCo's viewer (needs a display).")
-    ] = False,
+    feedback: FeedbackOpt = False,
+    realtime: PacedOpt = False,
+    viewer: ViewerOpt = False,
     video: VideoOpt = None,
     snapshot: SnapshotOpt = None,
     web: WebOpt = False,
     web_port: WebPortOpt = DEFAULT_WEB_PORT,
     web_host: WebHostOpt = DEFAULT_WEB_HOST,
-    ros: Annotated[
-        bool, typer.Option("--ros", help="Serve the ROS 2 API under /cartesian (real time).")
-    ] = False,
+    ros: RosOpt = False,
     domain_id: DomainOpt = None,
     subnet: SubnetOpt = False,
     stack_dir: StackDirOpt = None,
     record: RecordOpt = None,
     no_record: NoRecordOpt = False,
     bag_storage: BagStorageOpt = "mcap",
-    robot: RobotOpt = None,
-    urdf: UrdfOpt = None,
-    srdf: SrdfOpt = None,
-    floating_base: FloatingOpt = False,
-    home: HomeOpt = None,
+    robot: RobotSource | None = None,
 ) -> None:
     """Run the stack's controller on a backend, record it, and print a summary."""
     exclusive(record=record, no_record=no_record)
@@ -277,17 +244,19 @@ def run(
     stack_dirs = stack_folders(stack_dir)
     from cartesio_cli.session import Session
 
-    session = Session.build(
-        stack, _source(robot, urdf, srdf, floating_base, home), rate, backend, feedback
-    )
+    session = Session.build(stack, robot, rate, backend, feedback)
     _print_warnings(session.problem)
     console.print(_hierarchy(session.problem, session.robot, session.controller))
+    from cartesio_cli import parts
+
     if realtime:
-        session.pace_to_wall_clock()
+        session.attach(parts.WallClockPacing())
     if viewer:
-        session.open_viewer()
+        session.attach(parts.Viewer())
     if video is not None:
-        session.record_video(video)
+        session.attach(parts.Video(video))
+    if snapshot is not None:
+        session.attach(parts.Snapshot(snapshot))
     bag = None if no_record else (record or _default_bag(stack))
     if ros:
         from cartesio_cli.ros.server import ServerConfig
@@ -296,9 +265,9 @@ def run(
         _serve_ros(session, bag, bag_storage, config, duration)
         return
     if bag is not None:
-        from cartesio_cli.record import attach_recorder
+        from cartesio_cli.record.recorder import BagRecording
 
-        attach_recorder(session, bag, storage=bag_storage)
+        session.attach(BagRecording(bag, storage=bag_storage))
     duration = 5.0 if duration is None else duration
     if web:
         stats = _run_with_web(session, web_host, web_port, duration)
@@ -306,17 +275,10 @@ def run(
         with console.status(f"running {duration:g} s on the {backend} backend..."):
             stats = session.run(duration)
     _summary(session, stats, duration, rate)
-    if session.pacer is not None:
-        _pacing_summary(session.pacer)
-    if session.backend.name == "mujoco":
+    if simulation_of(session.backend) is not None:
         _simulation_summary(session)
-    if snapshot is not None:
-        session.snapshot(snapshot)
-        console.print(f"snapshot: {snapshot}")
-    if video is not None:
-        console.print(f"video: {video}")
-    if bag is not None:
-        console.print(f"recording: {bag}  (cartesio info {bag})")
+    for line in session.summaries():
+        console.print(line)
 
 
 def _default_bag(stack: Path) -> Path:
@@ -337,9 +299,9 @@ def _serve_ros(
 
     def prepare(server: Any) -> None:
         if bag is not None:
-            from cartesio_cli.record import attach_recorder
+            from cartesio_cli.record.recorder import BagRecording
 
-            attach_recorder(session, bag, runner=server.runner, storage=storage)
+            session.attach(BagRecording(bag, runner=server.runner, storage=storage))
 
     def ready(server: Any) -> None:
         tasks = ", ".join(server.bridge.latest.tasks)
@@ -355,8 +317,8 @@ def _serve_ros(
         f"(p99 {timing.jitter_p99 * 1e3:.3f} ms), compute p50 {timing.compute_p50 * 1e6:.0f} µs "
         f"p99 {timing.compute_p99 * 1e6:.0f} µs, overruns {timing.overruns}"
     )
-    if bag is not None:
-        console.print(f"recording: {bag}  (cartesio info {bag})")
+    for line in session.summaries():
+        console.print(line)
 
 
 def _run_with_web(session: Session, host: str, port: int, duration: float) -> RunStats:

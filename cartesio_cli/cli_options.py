@@ -7,16 +7,22 @@ starts. Commands import the ``...Opt`` annotations from here instead of writing 
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import os
 import re
-from collections.abc import Callable
+import typing
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from cartesio_cli.errors import CartesioError
+
+if TYPE_CHECKING:
+    from cartesio_cli.robot.source import RobotSource
 
 BACKENDS = ("kinematic", "mujoco")
 BAG_STORAGES = ("mcap", "sqlite3")
@@ -217,27 +223,120 @@ HomeOpt = Annotated[
         parser=name_text("group_state name"),
     ),
 ]
-RateOpt = Annotated[
-    float,
-    typer.Option(
-        "--rate", help="Control rate, Hz.", parser=number_in(0, MAX_RATE, low_open=True, unit="Hz")
-    ),
-]
+ROBOT_OPTIONS: tuple[tuple[str, Any, Any], ...] = (
+    ("robot_file", RobotOpt, None),
+    ("urdf", UrdfOpt, None),
+    ("srdf", SrdfOpt, None),
+    ("floating_base", FloatingOpt, False),
+    ("home", HomeOpt, None),
+)
+
+
+def robot_source(
+    robot_file: Path | None = None,
+    urdf: str | None = None,
+    srdf: str | None = None,
+    floating_base: bool = False,
+    home: str | None = None,
+) -> RobotSource | None:
+    """The robot the options name (``None``: the stack's ``robot:``); refuses a mix."""
+    exclusive(robot=robot_file, urdf=urdf)
+    if urdf is None and (srdf is not None or floating_base or home is not None):
+        flags = (("--srdf", srdf), ("--floating-base", floating_base), ("--home", home))
+        raise CartesioError(f"{', '.join(f for f, v in flags if v)} only apply with --urdf")
+    if robot_file is None and urdf is None:
+        return None
+    from cartesio_cli.robot.source import RobotSource
+
+    return RobotSource(robot_file, urdf, srdf, floating_base, home)
+
+
+#: One option of a group: (parameter name, its ``Annotated`` typer type, its default).
+GroupOption = tuple[str, Any, Any]
+
+
+def option_group(
+    options: Sequence[GroupOption], into: str, build: Callable[..., Any], **names: Any
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """A decorator giving a command a group of options defined once (e.g. the robot's).
+
+    The command declares one plain parameter ``into``; the CLI shows the group's options in its
+    place, and the command receives ``build(**their values)`` in it. ``names`` resolve the
+    command's annotations that are only imported for type checking.
+    """
+
+    def decorate(command: Callable[..., Any]) -> Callable[..., Any]:
+        signature = inspect.signature(command)
+        hints = typing.get_type_hints(command, localns=names, include_extras=True)
+        kept = [
+            p.replace(annotation=hints.get(p.name, p.annotation))
+            for p in signature.parameters.values()
+            if p.name != into
+        ]
+        added = [
+            inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=a)
+            for name, a, default in options
+        ]
+
+        @functools.wraps(command)
+        def with_group(*args: Any, **kwargs: Any) -> Any:
+            given = {name: kwargs.pop(name, default) for name, _, default in options}
+            return command(*args, **{into: build(**given)}, **kwargs)
+
+        parameters = kept + added
+        with_group.__signature__ = signature.replace(  # type: ignore[attr-defined]
+            parameters=parameters, return_annotation=None
+        )
+        with_group.__annotations__ = {p.name: p.annotation for p in parameters} | {"return": None}
+        return with_group
+
+    return decorate
+
+
+def robot_options(command: Callable[..., Any]) -> Callable[..., Any]:
+    """Give a command the robot options, defined once here: ``--robot FILE`` or ``--urdf FILE
+    [--srdf FILE [--home STATE]] [--floating-base]``.
+
+    The command declares one parameter ``robot: RobotSource | None`` (not an option) and
+    receives them in it (:func:`robot_source`; ``None``: the stack's ``robot:``).
+    """
+    from cartesio_cli.robot.source import RobotSource
+
+    return option_group(ROBOT_OPTIONS, "robot", robot_source, RobotSource=RobotSource)(command)
+
+
+#: Parsers of a control rate (Hz) and of a time span (s): positive, at most the maxima above.
+rate_hz = number_in(0, MAX_RATE, low_open=True, unit="Hz")
+duration_s = number_in(0, MAX_SECONDS, low_open=True, unit="s")
+
+
+def rate_option(help: str, *flags: str) -> Any:
+    """A rate option (Hz): a finite number in (0, MAX_RATE]."""
+    return typer.Option(*flags, help=help, parser=rate_hz)
+
+
+def duration_option(help: str, *flags: str) -> Any:
+    """A time-span option (s): a finite number in (0, MAX_SECONDS]."""
+    return typer.Option(*flags, help=help, parser=duration_s)
+
+
+RateOpt = Annotated[float, rate_option("Control rate, Hz.", "--rate")]
 OptionalRateOpt = Annotated[
-    float | None,
-    typer.Option(
-        "--rate",
-        help="Control rate, Hz (default: the behaviour's).",
-        parser=number_in(0, MAX_RATE, low_open=True, unit="Hz"),
-    ),
+    float | None, rate_option("Control rate, Hz (default: the behaviour's).", "--rate")
 ]
 DurationOpt = Annotated[
     float | None,
-    typer.Option(
-        "--duration",
-        help="Control time to run, s (default 5; with --ros: until Ctrl-C).",
-        parser=number_in(0, MAX_SECONDS, low_open=True, unit="s"),
-    ),
+    duration_option("Control time to run, s (default 5; with --ros: until Ctrl-C).", "--duration"),
+]
+FeedbackOpt = Annotated[
+    bool, typer.Option("--feedback", help="Feed the measured state back (closed loop).")
+]
+PacedOpt = Annotated[bool, typer.Option("--realtime", help="Pace the loop to wall-clock time.")]
+ViewerOpt = Annotated[
+    bool, typer.Option("--viewer", help="Open MuJoCo's viewer (needs a display).")
+]
+RosOpt = Annotated[
+    bool, typer.Option("--ros", help="Serve the ROS 2 API under /cartesian (real time).")
 ]
 BackendOpt = Annotated[
     str,
@@ -320,9 +419,5 @@ SnapshotOpt = Annotated[
 ]
 TimeoutOpt = Annotated[
     float,
-    typer.Option(
-        "--timeout",
-        help="Seconds to wait for an answer.",
-        parser=number_in(0, MAX_SECONDS, low_open=True, unit="s"),
-    ),
+    duration_option("Seconds to wait for an answer.", "--timeout"),
 ]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from importlib import import_module
 from typing import Any
 
@@ -18,3 +18,12 @@ def lazy_getattr(package: str, homes: Mapping[str, str]) -> Callable[[str], Any]
         return getattr(import_module(home), name)
 
     return load
+
+
+def lazy_exports(
+    package: str, modules: Mapping[str, Iterable[str]]
+) -> tuple[list[str], Callable[[str], Any]]:
+    """``__all__`` and ``__getattr__`` for ``package``: ``modules`` maps each module to the
+    public names it defines, each imported the first time it is read (:func:`lazy_getattr`)."""
+    homes = {name: module for module, names in modules.items() for name in names}
+    return sorted(homes), lazy_getattr(package, homes)

@@ -9,50 +9,39 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
-from cartesio_cli.backends.base import Backend
+from cartesio_cli.backends.base import Backend, SimulatedBackend, simulation_of
 from cartesio_cli.backends.kinematic import KinematicBackend
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.feedback.base import build_modules
+from cartesio_cli.interface.base import CartesianInterface
 from cartesio_cli.interface.targets import TargetSchedule
-from cartesio_cli.robot.config import RobotConfig
 from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.robot.source import RobotSource
 from cartesio_cli.runtime.loop import ControlLoop, RunStats
-from cartesio_cli.runtime.pacing import WallClockPacer
 from cartesio_cli.stack.loader import load_problem
 from cartesio_cli.stack.problem import Problem
 
 
-@dataclass
-class RobotSource:
-    """Where the robot comes from: a robot file, or a bare URDF (+ SRDF)."""
+class Part(Protocol):
+    """An optional piece of a session with one lifecycle (see :mod:`cartesio_cli.parts`)."""
 
-    robot_file: Path | None = None
-    urdf: str | None = None
-    srdf: str | None = None
-    floating_base: bool = False
-    home: str | None = None
+    def attach(self, session: Session) -> None:
+        """Start: hook into ``session`` (e.g. as an observer of every tick)."""
+        ...
 
-    def config(self, problem: Problem | None = None) -> RobotConfig:
-        """The robot configuration, falling back to the stack's ``robot:`` key."""
-        if self.urdf is not None:
-            data: dict[str, object] = {"urdf": self.urdf, "floating_base": self.floating_base}
-            if self.srdf is not None:
-                data["srdf"] = self.srdf
-            if self.home is not None:
-                data["home"] = self.home
-            return RobotConfig.from_dict(data, base_dir=Path.cwd())
-        path = self.robot_file or (problem.robot if problem is not None else None)
-        if path is None:
-            where = problem.source if problem is not None else None
-            raise CartesioError(
-                "no robot given: add 'robot: <robot file>' to the stack, or pass --robot FILE "
-                "or --urdf FILE [--srdf FILE] [--floating-base]",
-                file=where,
-            )
-        return RobotConfig.load(path)
+    def close(self) -> None:
+        """Finish (once, when the session closes)."""
+        ...
+
+    def summary(self) -> str | None:
+        """One line for the end-of-run report, or ``None``."""
+        ...
+
+
+P = TypeVar("P", bound=Part)
 
 
 @dataclass
@@ -64,7 +53,7 @@ class Session:
     backend: Backend
     loop: ControlLoop
     observers: list[Callable[[ControlLoop], None]] = field(default_factory=list)
-    pacer: WallClockPacer | None = None  # set by pace_to_wall_clock()
+    parts: list[Part] = field(default_factory=list)
     _closers: list[Callable[[], Any]] = field(default_factory=list)
 
     @classmethod
@@ -92,9 +81,11 @@ class Session:
         return session
 
     @property
-    def controller(self) -> IkController:
-        """The running controller (it changes on :meth:`ControlLoop.load_controller`)."""
-        return self.loop.controller  # type: ignore[return-value]
+    def controller(self) -> CartesianInterface:
+        """The running controller (it changes on :meth:`ControlLoop.load_controller`): any
+        CartesianInterface implementation, so a controller from an entry point works
+        everywhere a session is used."""
+        return self.loop.controller
 
     # ------------------------------------------------------------------ running
     def step(self) -> None:
@@ -122,61 +113,24 @@ class Session:
         while self._closers:
             self._closers.pop()()
 
-    def pace_to_wall_clock(self) -> WallClockPacer:
-        """Run no faster than real time."""
-        pacer = WallClockPacer(self.loop.dt)
-        self.observers.append(lambda loop: pacer.wait(loop.last_compute_time))
-        self.pacer = pacer
-        return pacer
+    def attach(self, part: P) -> P:
+        """Start an optional part (video, pacing, recording...: :mod:`cartesio_cli.parts`);
+        it is closed with the session and reports in :meth:`summaries`."""
+        part.attach(self)
+        self.parts.append(part)
+        self.add_closer(part.close)
+        return part
 
-    def _simulation(self) -> Any:
-        if self.backend.name != "mujoco":
+    def summaries(self) -> list[str]:
+        """Each attached part's line for the run's report (pacing, video, recording...)."""
+        return [line for part in self.parts if (line := part.summary())]
+
+    def simulation(self) -> SimulatedBackend:
+        """The simulator backend; a clear error on another backend."""
+        sim = simulation_of(self.backend)
+        if sim is None:
             raise CartesioError("rendering and the viewer need --backend mujoco")
-        return self.backend
-
-    def record_video(self, path: Path, width: int = 640, height: int = 480, fps: int = 30) -> None:
-        """Write an MP4 of the simulation (offscreen rendering, headless with OSMesa/EGL)."""
-        from cartesio_cli.backends.render import Renderer, RenderUnavailableError, VideoWriter
-
-        sim = self._simulation()
-        try:
-            renderer = Renderer(sim.model, width, height)
-        except RenderUnavailableError as exc:
-            raise CartesioError(f"cannot render offscreen: {exc}") from None
-        writer = VideoWriter(path, fps=fps)
-
-        def record(_loop: ControlLoop) -> None:
-            writer.record(renderer, sim.data)
-
-        self.observers.append(record)
-        self._closers += [renderer.close, writer.close]
-
-    def snapshot(self, path: Path, width: int = 640, height: int = 480) -> None:
-        """Save a PNG of the simulation's current state."""
-        from cartesio_cli.backends.render import Renderer, RenderUnavailableError
-
-        sim = self._simulation()
-        try:
-            renderer = Renderer(sim.model, width, height)
-        except RenderUnavailableError as exc:
-            raise CartesioError(f"cannot render offscreen: {exc}") from None
-        try:
-            renderer.snapshot(sim.data, path)
-        finally:
-            renderer.close()
-
-    def open_viewer(self) -> None:
-        """MuJoCo's passive viewer, synced every tick (needs a display)."""
-        import os
-
-        from cartesio_cli.backends.render import open_viewer
-
-        sim = self._simulation()
-        if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-            raise CartesioError("--viewer needs a display (DISPLAY is not set); try --video")
-        viewer = open_viewer(sim.model, sim.data)
-        self.observers.append(lambda _loop: viewer.sync())
-        self._closers.append(viewer.close)
+        return sim
 
 
 def make_backend(
@@ -199,7 +153,8 @@ def make_backend(
             raise CartesioError(f"the MuJoCo backend is not available: {exc}") from None
         try:
             objects = scene_objects_from_list(list(robot.config.scene) + list(scene or []))
-            return MujocoBackend(robot, objects=objects, feedback=feedback)
+            sim: SimulatedBackend = MujocoBackend(robot, objects=objects, feedback=feedback)
+            return sim
         except ValueError as exc:
             raise CartesioError(
                 f"MuJoCo scene: {exc}", file=robot.config.source, key="mujoco/scene"

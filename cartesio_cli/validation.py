@@ -84,6 +84,13 @@ def _fail(what: str, rule: str, value: Any, **where: Any) -> CartesioError:
     return CartesioError(f"{what} must be {rule}, got {quote(value)}", **where)
 
 
+def is_real(value: Any) -> bool:
+    """Whether ``value`` is a real number (int, float or a NumPy scalar of them; not a bool)."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    )
+
+
 def number(
     value: Any,
     what: str,
@@ -97,7 +104,7 @@ def number(
     bracket = "(" if low_open else "["
     span = f"in {bracket}{low:g}, {high:g}]" if math.isfinite(low) or math.isfinite(high) else ""
     rule = f"a finite number {span}".rstrip()
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+    if not is_real(value):
         raise _fail(what, rule, value, **where)
     try:
         x = float(value)
@@ -236,10 +243,7 @@ def se3_from_quaternion(
         2.0,
         **where,
     )
-    norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > UNIT_TOLERANCE:
-        raise CartesioError(f"quaternion {q.tolist()} is not unit (norm {norm:.4g})", **where)
-    return pin.SE3(pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix(), p)
+    return pin.SE3(rotation_of(quaternion(q, "quaternion", **where)), p)
 
 
 def se3_from_dict(value: Any, what: str = "pose", **where: Any) -> pin.SE3:
@@ -256,6 +260,12 @@ def quaternion(value: Any, what: str, **where: Any) -> np.ndarray:
     if abs(norm - 1.0) > UNIT_TOLERANCE:
         raise CartesioError(f"{what} {q.tolist()} is not unit (norm {norm:.4g})", **where)
     return q
+
+
+def rotation_of(quaternion_xyzw: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a (checked) ``[x, y, z, w]`` quaternion, normalised exactly."""
+    x, y, z, w = (float(c) for c in quaternion_xyzw)
+    return np.asarray(pin.Quaternion(w, x, y, z).normalized().matrix())
 
 
 def pose(value: Any, what: str = "pose", **where: Any) -> tuple[np.ndarray, np.ndarray]:

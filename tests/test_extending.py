@@ -151,3 +151,13 @@ def test_a_plugin_that_fails_to_import_is_named() -> None:
 
 def test_the_example_path_exists() -> None:
     assert Path(EXAMPLE).is_file()
+
+
+def test_every_built_in_type_and_key_is_in_the_stack_format_doc() -> None:
+    from cartesio_cli.stack.registry import BUILTIN
+
+    doc = (ROOT / "docs" / "stack-format.md").read_text()
+    for name in BUILTIN:
+        assert f"**{name}**" in doc, name
+        for key in task_type(name).keys:
+            assert f"`{key}`" in doc, f"{name}: {key}"

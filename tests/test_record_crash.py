@@ -19,11 +19,12 @@ FLUSH = 0.1
 SCRIPT = f"""
 import sys
 from cartesio_cli.record import attach_recorder
+from cartesio_cli.parts import WallClockPacing
 from cartesio_cli.session import Session
 
 session = Session.build({str(ROOT / "stacks" / "panda.yaml")!r})
 recorder = attach_recorder(session, sys.argv[1], flush_interval={FLUSH})
-session.pace_to_wall_clock()
+session.attach(WallClockPacing())
 def report(loop):
     if loop.ticks % 50 == 0:
         print(f"t={{loop.time:.3f}} writer={{recorder._proc.pid}}", flush=True)

@@ -18,8 +18,8 @@ import pinocchio as pin
 import pytest
 from conftest import ROOT, robot
 
+from cartesio_cli.client.connection import Link, local_link, open_link
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.repl.connection import Link, local_link, open_link
 from cartesio_cli.repl.console import Console, one_line
 from cartesio_cli.repl.namespace import banner, build_namespace, variable_name
 from cartesio_cli.repl.poses import Pose, as_se3, offset_pose

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
+from cartesio_cli.client.connection import Link, local_link
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.handles import DEFAULT_VELOCITY_TTL
-from cartesio_cli.repl.connection import Link, local_link
 from cartesio_cli.teleop import gamepad
 from cartesio_cli.teleop.app import Teleop
 from cartesio_cli.teleop.gamepad import PadState, pad_direction, pressed

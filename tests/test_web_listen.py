@@ -16,7 +16,7 @@ import pinocchio as pin
 import pytest
 from conftest import ROOT
 
-from cartesio_cli.repl.connection import local_link
+from cartesio_cli.client.connection import local_link
 from cartesio_cli.runtime.client import CartesianClient, LocalTransport
 from cartesio_cli.viz import WebHandle, is_loopback, start_web
 

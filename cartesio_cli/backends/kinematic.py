@@ -11,6 +11,7 @@ class KinematicBackend:
     """Takes the commanded configuration as the new state (no dynamics)."""
 
     name = "kinematic"
+    simulated = False  # no ground truth beyond the commanded state
 
     def __init__(self, q0: np.ndarray, nv: int) -> None:
         self.time = 0.0

@@ -166,6 +166,7 @@ class MujocoBackend:
     """
 
     name = "mujoco"
+    simulated = True  # a SimulatedBackend: ground truth, contacts, a model to render
 
     def __init__(
         self,

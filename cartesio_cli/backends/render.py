@@ -31,8 +31,7 @@ GL_BACKEND = select_gl_backend()
 import math
 import weakref
 from pathlib import Path
-from types import TracebackType
-from typing import Any
+from typing import Any, Self
 
 import mujoco
 import numpy as np
@@ -101,7 +100,21 @@ def _fixed_camera(model: Any, camera: str | int) -> Any:
     return fixed
 
 
-class Renderer:
+class _Closable:
+    """A resource released by :meth:`close`, also at the end of a ``with`` block."""
+
+    def close(self) -> None:
+        """Release the resource."""
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Renderer(_Closable):
     """Offscreen RGB renderer of a MuJoCo model.
 
     ``camera`` is ``None`` (default: a camera tracking body ``track_body``, the robot's root
@@ -174,19 +187,8 @@ class Renderer:
         """Release the GL resources (the renderer cannot be used afterwards)."""
         self._release()
 
-    def __enter__(self) -> Renderer:
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-
-class VideoWriter:
+class VideoWriter(_Closable):
     """MP4 (H.264) writer that samples a running simulation at the video rate.
 
     Call :meth:`record` after every simulation step or control tick: it renders a frame each
@@ -245,17 +247,6 @@ class VideoWriter:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
-
-    def __enter__(self) -> VideoWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def open_viewer(model: Any, data: Any, **kwargs: Any) -> Any:

@@ -38,7 +38,9 @@ def open_session(
     session = Session.build(behaviour_stack(cls, path), rate=rate or cls.rate, backend=backend)
     session.loop.schedule = None  # the stack's `targets:` are for `cartesio run`, not here
     if video is not None:
-        session.record_video(video)
+        from cartesio_cli.parts import Video
+
+        session.attach(Video(video))
     return session, InProcessRobot(session)
 
 

@@ -22,8 +22,10 @@ from typing import Any, Protocol
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli.backends.base import simulation_of
 from cartesio_cli.errors import CartesioError, unknown_name_error
-from cartesio_cli.runtime.commands import Command, CommandingHandle
+from cartesio_cli.runtime.commanding import CommandingHandle
+from cartesio_cli.runtime.commands import Command
 from cartesio_cli.stack.problem import Problem
 
 __all__ = ["ClientRobot", "InProcessRobot", "Robot", "StackLoader"]
@@ -194,8 +196,7 @@ class InProcessRobot:
 
     @property
     def simulation(self) -> Any | None:
-        backend = self.session.backend
-        return backend if getattr(backend, "name", "") == "mujoco" else None
+        return simulation_of(self.session.backend)
 
     def object_pose(self, name: str) -> pin.SE3:
         sim = self.simulation

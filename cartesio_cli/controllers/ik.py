@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cartesio_cli.interface.base import CartesianInterface
+from cartesio_cli.interface.base import CartesianInterface, Hierarchy
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.solver.hqp import HierarchicalQp, HqpResult, LevelProblem
 from cartesio_cli.stack.problem import Problem, TaskSpec
@@ -79,6 +79,13 @@ class IkController(CartesianInterface):
         self.ub = np.empty(robot.nv)
         self.tick = 0
         self._register_tasks(self.tasks)
+
+    def hierarchy(self) -> Hierarchy:
+        return Hierarchy(
+            [list(level) for level in self.levels],
+            list(self.equalities),
+            [(bound.label, bound.kind) for bound in self.bounds],
+        )
 
     def task(self, label: str) -> Task:
         """The task with this label (or name)."""

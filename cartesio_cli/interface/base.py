@@ -14,6 +14,7 @@ from __future__ import annotations
 import time as _time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
@@ -26,6 +27,21 @@ from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.solver.hqp import HqpResult
 from cartesio_cli.stack.problem import Problem
 from cartesio_cli.tasks.base import Task
+
+
+@dataclass(frozen=True)
+class Hierarchy:
+    """What a controller solves, for tools (``cartesio check``, run summaries): the tasks of
+    each priority level (highest first), the equality constraints, and the bounds by
+    ``(label, type)``."""
+
+    levels: list[list[Task]]
+    equalities: list[Task] = field(default_factory=list)
+    bounds: list[tuple[str, str]] = field(default_factory=list)
+
+    def tasks(self) -> list[Task]:
+        """Every task, levels first, then the equalities."""
+        return [task for level in self.levels for task in level] + list(self.equalities)
 
 
 class CartesianInterface(ABC):
@@ -100,6 +116,10 @@ class CartesianInterface(ABC):
     @abstractmethod
     def solve(self) -> HqpResult:
         """Joint velocities for the current references and robot state."""
+
+    @abstractmethod
+    def hierarchy(self) -> Hierarchy:
+        """The tasks by priority level, the equalities and the bounds this controller solves."""
 
     def get_solution(self) -> np.ndarray:
         """The joint velocities of the last :meth:`update`."""

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.base import CartesianInterface
 from cartesio_cli.interface.handles import PosturalHandle, ReferenceHandle, TaskHandle
@@ -43,7 +44,7 @@ def _vector(name: str, raw: dict[str, Any], key: str, size: int) -> np.ndarray |
     if not (
         isinstance(value, list)
         and len(value) == size
-        and all(isinstance(x, int | float) and math.isfinite(x) for x in value)
+        and all(rules.is_real(x) and math.isfinite(x) for x in value)
     ):
         raise CartesioError(
             f"targets: '{key}' must be a list of {size} finite numbers, got {value!r}", task=name
@@ -65,12 +66,8 @@ def target_pose(name: str, current: pin.SE3, raw: dict[str, Any]) -> pin.SE3:
     if rpy is not None:
         target.rotation = pin.rpy.rpyToMatrix(rpy)
     if quat is not None:
-        norm = float(np.linalg.norm(quat))
-        if abs(norm - 1.0) > 1e-3:
-            raise CartesioError(
-                f"targets: quaternion [x, y, z, w] is not unit (norm {norm:.4f})", task=name
-            )
-        target.rotation = pin.Quaternion(quat[3], *quat[:3]).normalized().matrix()
+        unit = rules.quaternion(quat, "targets: quaternion [x, y, z, w]", task=name)
+        target.rotation = rules.rotation_of(unit)
     return target
 
 

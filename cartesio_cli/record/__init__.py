@@ -7,14 +7,16 @@ compares two. The names below are imported lazily (the writer process stays ligh
 
 from __future__ import annotations
 
-from cartesio_cli.lazy import lazy_getattr
+from cartesio_cli.lazy import lazy_exports
 
-_EXPORTS = {
-    "Recorder": "cartesio_cli.record.recorder",
-    "RecorderStats": "cartesio_cli.record.recorder",
-    "attach_recorder": "cartesio_cli.record.recorder",
-    "default_bag_path": "cartesio_cli.record.recorder",
-}
-
-__all__ = sorted(_EXPORTS)
-__getattr__ = lazy_getattr(__name__, _EXPORTS)
+__all__, __getattr__ = lazy_exports(
+    __name__,
+    {
+        "cartesio_cli.record.recorder": (
+            "Recorder",
+            "RecorderStats",
+            "attach_recorder",
+            "default_bag_path",
+        )
+    },
+)

@@ -18,17 +18,23 @@ from cartesio_cli.shipped import msg_definitions
 
 PACKAGE = "cartesio_msgs"
 
+
+def own_type(name: str) -> str:
+    """The full type name of one of cartesio's own messages: ``cartesio_msgs/msg/<name>``."""
+    return f"{PACKAGE}/msg/{name}"
+
+
 #: ``.msg`` text of cartesio's own message types, by short name: the very files the ROS 2
 #: package ``cartesio_msgs`` is built from (``interfaces/cartesio_msgs/msg``), so a bag and a
 #: live topic of the same type name always have the same schema.
 DEFINITIONS: dict[str, str] = msg_definitions(PACKAGE)
 
-COMMAND = f"{PACKAGE}/msg/Command"
-TASK_STATE = f"{PACKAGE}/msg/TaskState"
-ROBOT_STATE = f"{PACKAGE}/msg/RobotState"
-LOOP_TIMING = f"{PACKAGE}/msg/LoopTiming"
-BEHAVIOR_TRANSITION = f"{PACKAGE}/msg/BehaviorTransition"
-CONTACT_FORCES = f"{PACKAGE}/msg/ContactForces"
+COMMAND = own_type("Command")
+TASK_STATE = own_type("TaskState")
+ROBOT_STATE = own_type("RobotState")
+LOOP_TIMING = own_type("LoopTiming")
+BEHAVIOR_TRANSITION = own_type("BehaviorTransition")
+CONTACT_FORCES = own_type("ContactForces")
 JOINT_STATE = "sensor_msgs/msg/JointState"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
@@ -41,7 +47,7 @@ def typestore() -> Typestore:
     store = get_typestore(Stores.ROS2_KILTED)
     types = {}
     for name, text in DEFINITIONS.items():
-        types.update(get_types_from_msg(text, f"{PACKAGE}/msg/{name}"))
+        types.update(get_types_from_msg(text, own_type(name)))
     store.register(types)
     return store
 

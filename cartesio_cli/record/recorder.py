@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from cartesio_cli.backends.base import simulation_of
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.layout import Layout, RowEncoder, StringTable, layout_for
 from cartesio_cli.record.ring import Ring
@@ -349,7 +350,7 @@ def attach_recorder(
     loop = session.loop
     options.setdefault("realtime", runner is not None)
     recorder = Recorder(path, collect_metadata(session, stack_text), **options)
-    sim = session.backend if getattr(session.backend, "name", "") == "mujoco" else None
+    sim = simulation_of(session.backend)
     frames: tuple[str, ...] = ()
     if runner is not None:
         if runner.running:
@@ -363,3 +364,21 @@ def attach_recorder(
         session.observers.append(recorder.observe)
     session.add_closer(recorder.close)
     return recorder
+
+
+class BagRecording:
+    """A session part (:mod:`cartesio_cli.parts`): the run recorded to the rosbag2 folder
+    ``path`` by :func:`attach_recorder` (``runner``: a real-time runner, not started yet)."""
+
+    def __init__(self, path: Path, *, runner: Any = None, **options: Any) -> None:
+        self.path, self.runner, self.options = path, runner, options
+        self.recorder: Recorder | None = None
+
+    def attach(self, session: Any) -> None:
+        self.recorder = attach_recorder(session, self.path, runner=self.runner, **self.options)
+
+    def close(self) -> None:
+        pass  # attach_recorder closes the bag with the session
+
+    def summary(self) -> str | None:
+        return f"recording: {self.path}  (cartesio info {self.path})"

@@ -18,14 +18,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cartesio_cli.backends.base import simulation_of
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.record import topics
 from cartesio_cli.record.bag import Bag, recording_metadata
 from cartesio_cli.record.metadata import collect_metadata, project_root
 from cartesio_cli.record.recorder import Recorder, RecorderStats
 from cartesio_cli.robot.config import RobotConfig
+from cartesio_cli.robot.source import RobotSource
 from cartesio_cli.runtime.commands import Command
-from cartesio_cli.session import RobotSource, Session
+from cartesio_cli.session import Session
 from cartesio_cli.stack.loader import load_problem
 from cartesio_cli.stack.problem import Problem
 from cartesio_cli.yamlfile import load_yaml
@@ -208,7 +210,10 @@ def replay(
         tf_rate=float(settings.get("tf_rate", 100.0)),
     )
     recorder.start(
-        loop, tuple(settings.get("frames", ())), _sim(session), record_first=0 in run.ticks
+        loop,
+        tuple(settings.get("frames", ())),
+        simulation_of(session.backend),
+        record_first=0 in run.ticks,
     )
     loop.command_listeners.append(recorder.on_command)
     for transition in run.transitions:  # what the behaviour did: carried over as it was
@@ -228,10 +233,6 @@ def replay(
         stats = recorder.close()
         session.close()
     return ReplayResult(out, loop.ticks, applied, stats)
-
-
-def _sim(session: Session) -> Any:
-    return session.backend if session.backend.name == "mujoco" else None
 
 
 def metadata_json(path: Path) -> str:

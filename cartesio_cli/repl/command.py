@@ -8,19 +8,12 @@ from typing import Any
 from cartesio_cli.cli_options import (
     DEFAULT_WEB_HOST,
     DEFAULT_WEB_PORT,
-    BackendOpt,
-    ConnectOpt,
-    DomainOpt,
-    LocalStackArg,
-    PlayTargetsOpt,
-    RateOpt,
-    RobotOpt,
     WebHostOpt,
     WebOpt,
     WebPortOpt,
 )
+from cartesio_cli.client.connection import ClientFactory, Link, LinkOptions, link_options
 from cartesio_cli.entry import run_command
-from cartesio_cli.repl.connection import ClientFactory, Link, open_link
 from cartesio_cli.repl.console import interact
 from cartesio_cli.repl.namespace import banner, build_namespace
 
@@ -28,33 +21,16 @@ from cartesio_cli.repl.namespace import banner, build_namespace
 CLIENT_FACTORY: ClientFactory | None = None
 
 
+@link_options
 def repl(
-    stack: LocalStackArg = None,
-    connect: ConnectOpt = False,
-    domain_id: DomainOpt = None,
-    rate: RateOpt = 1000.0,
-    backend: BackendOpt = "kinematic",
-    robot: RobotOpt = None,
-    play_targets: PlayTargetsOpt = False,
+    link: LinkOptions,
     web: WebOpt = False,
     web_port: WebPortOpt = DEFAULT_WEB_PORT,
     web_host: WebHostOpt = DEFAULT_WEB_HOST,
 ) -> None:
     """Interactive prompt: each task is a variable (LeftArm.move(dz=-0.1, t=2), status(), ...)."""
-    from cartesio_cli.session import RobotSource
-
-    link = open_link(
-        stack,
-        connect,
-        domain_id,
-        RobotSource(robot_file=robot) if robot is not None else None,
-        rate,
-        backend,
-        play_targets,
-        CLIENT_FACTORY,
-    )
-    with link:
-        run_repl(link, web, web_host, web_port)
+    with link.open(CLIENT_FACTORY) as opened:
+        run_repl(opened, web, web_host, web_port)
 
 
 def run_repl(

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from cartesio_cli.client.streaming import velocity_sender
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.repl.streaming import velocity_sender
 
 # Resend period of a jog's twist: well inside the controller's velocity time-to-live.
 RESEND_PERIOD = 0.04

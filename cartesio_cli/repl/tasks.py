@@ -17,38 +17,13 @@ import numpy as np
 import pinocchio as pin
 
 from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.interface import task_api
 from cartesio_cli.repl.jog import Jog, twist_of
 from cartesio_cli.repl.poses import Pose, absolute_pose, as_se3, offset_pose
 from cartesio_cli.stack.registry import Reference, reference_of
 
-# The proxy methods offered as-is on every task variable (when the task kind has them).
-PROXY_METHODS = (
-    "set_pose_reference",
-    "set_waypoints",
-    "set_velocity_reference",
-    "set_position_reference",
-    "set_reference_posture",
-    "abort",
-    "set_base_link",
-    "set_control_mode",
-    "set_active",
-    "set_lambda",
-    "set_weight",
-    "set_velocity_limits",
-    "set_acceleration_limits",
-    "set_jerk_limits",
-    "get_pose_reference",
-    "get_current_pose",
-    "get_reference_posture",
-    "get_task_state",
-    "get_control_mode",
-    "get_base_link",
-    "get_active",
-    "get_lambda",
-    "get_weight",
-    "get_task_error",
-    "wait_reach",
-)
+# The task API's methods, offered as-is on every task variable (when the task kind has them).
+PROXY_METHODS = tuple(task_api.all_methods())
 
 
 class TaskVar:

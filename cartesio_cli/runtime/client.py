@@ -20,6 +20,7 @@ from cartesio_cli.errors import CartesioError, unknown_name_error
 from cartesio_cli.runtime.commands import Command, pose_to_dict
 from cartesio_cli.runtime.runner import RealtimeRunner
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
+from cartesio_cli.stack.registry import Reference
 
 
 class Transport(Protocol):
@@ -78,7 +79,11 @@ class LocalTransport:
 
 
 class TaskProxy:
-    """One task of a remote (or threaded) controller; same methods as the handles."""
+    """One task of a remote (or threaded) controller: the task API
+    (:mod:`~cartesio_cli.interface.task_api`) of every kind, as commands and snapshot reads.
+
+    A method the task's kind does not have is refused by the controller, naming the kind.
+    """
 
     def __init__(self, client: CartesianClient, name: str) -> None:
         self._client = client
@@ -93,8 +98,11 @@ class TaskProxy:
 
     @property
     def kind(self) -> str:
-        """Cartesian, Com, Postural, Gaze or Subtask."""
+        """The task's stack type (Cartesian, Com, Postural, ...)."""
         return self._state().kind
+
+    def _missing(self, what: str) -> CartesioError:
+        return CartesioError(f"a {self._state().kind} task has no {what}", task=self.name)
 
     # ------------------------------------------------------------------ commands
     def set_pose_reference(self, pose: pin.SE3) -> None:
@@ -116,11 +124,11 @@ class TaskProxy:
         self._call("set_velocity_reference", twist=[float(x) for x in twist], frame=frame)
 
     def set_position_reference(self, position: Sequence[float]) -> None:
-        """Com: a position in the world."""
+        """Go to ``position`` (world), jerk-limited (point tasks)."""
         self._call("set_position_reference", position=[float(x) for x in position])
 
     def set_reference_posture(self, posture: dict[str, float]) -> None:
-        """Postural: joint positions by name."""
+        """New reference positions for some joints (posture tasks)."""
         self._call("set_reference_posture", posture={k: float(v) for k, v in posture.items()})
 
     def abort(self) -> None:
@@ -165,21 +173,42 @@ class TaskProxy:
         """Reference pose and twist."""
         state = self._state()
         if state.reference is None or state.velocity_reference is None:
-            raise CartesioError(f"a {state.kind} task has no pose reference", task=self.name)
+            raise self._missing("pose reference")
         return state.reference.copy(), state.velocity_reference.copy()
 
     def get_current_pose(self) -> pin.SE3:
         """The task's pose at the last published tick."""
         state = self._state()
         if state.pose is None:
-            raise CartesioError(f"a {state.kind} task has no pose", task=self.name)
+            raise self._missing("pose")
         return state.pose.copy()  # the caller's to change: snapshots are shared
 
+    def get_distal_link(self) -> str:
+        """The controlled link (pose tasks)."""
+        state = self._state()
+        if not state.distal_link:
+            raise self._missing("distal link")
+        return state.distal_link
+
+    def get_position_reference(self) -> np.ndarray:
+        """The reference position, world (point tasks)."""
+        state = self._state()
+        if state.reference is None or state.reference_kind is not Reference.POINT:
+            raise self._missing("position reference")
+        return state.reference.translation.copy()
+
+    def get_current_position(self) -> np.ndarray:
+        """The point at the last published tick, world (point tasks)."""
+        state = self._state()
+        if state.pose is None or state.reference_kind is not Reference.POINT:
+            raise self._missing("position")
+        return state.pose.translation.copy()
+
     def get_reference_posture(self) -> dict[str, float]:
-        """Postural: the reference joint positions."""
+        """The reference joint positions (posture tasks)."""
         state = self._state()
         if state.posture_reference is None:
-            raise CartesioError(f"a {state.kind} task has no posture", task=self.name)
+            raise self._missing("posture")
         return dict(state.posture_reference)
 
     def get_task_state(self) -> str:

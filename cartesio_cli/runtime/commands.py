@@ -11,18 +11,20 @@ Arguments are JSON-friendly: a pose is ``{"position": [x, y, z], "quaternion": [
 
 from __future__ import annotations
 
+import inspect
 import json
 import queue
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.interface import task_api
 from cartesio_cli.interface.handles import (
     CONTROL_MODES,
     LAMBDA_MAX,
@@ -30,12 +32,6 @@ from cartesio_cli.interface.handles import (
     MAX_WEIGHT,
 )
 from cartesio_cli.stack.loader import load_problem
-
-if TYPE_CHECKING:
-    from cartesio_cli.runtime.loop import ControlLoop
-
-
-PLAN_WAIT = 30.0  # s a caller waits for its waypoints to be planned
 
 
 @dataclass(frozen=True)
@@ -84,39 +80,58 @@ def _posture(value: Any, what: str) -> None:
         )
 
 
-def _limits(kind: str) -> dict[str, Arg]:
+def _limits(kind: str) -> dict[str, Callable[[Any, str], Any]]:
     (lo_lin, hi_lin), (lo_ang, hi_ang) = LIMIT_RANGES[kind]
     return {
-        "linear": Arg(lambda v, w: rules.number(v, f"linear {kind} limit", lo_lin, hi_lin)),
-        "angular": Arg(lambda v, w: rules.number(v, f"angular {kind} limit", lo_ang, hi_ang)),
+        "linear": lambda v, w: rules.number(v, f"linear {kind} limit", lo_lin, hi_lin),
+        "angular": lambda v, w: rules.number(v, f"angular {kind} limit", lo_ang, hi_ang),
     }
 
 
 _NAME = Arg(lambda v, w: rules.name(v, w))
 _BOOL = Arg(lambda v, w: rules.boolean(v, w))
 
-#: The commands, by target: per task (methods of its handle) or global; each argument with
+#: The rule of each task-command argument, by parameter name (``method.parameter`` where one
+#: name means different things in different commands).
+ARGUMENT_RULES: dict[str, Callable[[Any, str], Any]] = {
+    "pose": lambda v, w: rules.pose(v, w),
+    "waypoints": _waypoints,
+    "incremental": rules.boolean,
+    "twist": lambda v, w: rules.vector(v, w, 6, rules.MAX_TWIST),
+    "frame": rules.name,
+    "base_link": lambda v, w: rules.name(v, w),
+    "mode": lambda v, w: rules.choice(v, "control mode", CONTROL_MODES),
+    "active": lambda v, w: rules.boolean(v, w),
+    "set_lambda.value": lambda v, w: rules.number(v, "lambda", 0.0, LAMBDA_MAX),
+    "weight": _weight,
+    "position": lambda v, w: rules.vector(v, w, 3),
+    "posture": _posture,
+    **{
+        f"set_{kind}_limits.{key}": rule
+        for kind in LIMIT_RANGES
+        for key, rule in _limits(kind).items()
+    },
+}
+
+
+def _task_methods() -> dict[str, dict[str, Arg]]:
+    """The task commands of :mod:`~cartesio_cli.interface.task_api`, each argument with its
+    rule (an argument with a default is optional)."""
+    table: dict[str, dict[str, Arg]] = {}
+    for method, signature in task_api.commands().items():
+        table[method] = {}
+        for name, default in task_api.parameters(signature):
+            rule = ARGUMENT_RULES.get(f"{method}.{name}") or ARGUMENT_RULES[name]
+            table[method][name] = (
+                Arg(rule) if default is inspect.Parameter.empty else _optional(rule)
+            )
+    return table
+
+
+#: The commands, by target: per task (the task API's commands) or global; each argument with
 #: its rule. Checked in the submitting thread (:meth:`Command.validate`), so a malformed
 #: command never reaches the control loop.
-TASK_METHODS: dict[str, dict[str, Arg]] = {
-    "set_pose_reference": {"pose": Arg(lambda v, w: rules.pose(v, w))},
-    "set_waypoints": {"waypoints": Arg(_waypoints), "incremental": _optional(rules.boolean)},
-    "set_velocity_reference": {
-        "twist": Arg(lambda v, w: rules.vector(v, w, 6, rules.MAX_TWIST)),
-        "frame": _optional(rules.name),
-    },
-    "abort": {},
-    "set_base_link": {"base_link": _NAME},
-    "set_control_mode": {"mode": Arg(lambda v, w: rules.choice(v, "control mode", CONTROL_MODES))},
-    "set_active": {"active": _BOOL},
-    "set_lambda": {"value": Arg(lambda v, w: rules.number(v, "lambda", 0.0, LAMBDA_MAX))},
-    "set_weight": {"weight": Arg(_weight)},
-    "set_velocity_limits": _limits("velocity"),
-    "set_acceleration_limits": _limits("acceleration"),
-    "set_jerk_limits": _limits("jerk"),
-    "set_position_reference": {"position": Arg(lambda v, w: rules.vector(v, w, 3))},
-    "set_reference_posture": {"posture": Arg(_posture)},
-}
+TASK_METHODS: dict[str, dict[str, Arg]] = _task_methods()
 GLOBAL_METHODS: dict[str, dict[str, Arg]] = {
     "reset": {},
     # stack: a stack file path (default: the running controller's stack)
@@ -187,27 +202,6 @@ class Command:
     def _task_name(self) -> str | None:
         return self.task if isinstance(self.task, str) and self.task.isprintable() else None
 
-    def apply(self, loop: ControlLoop, prepared: dict[str, Any] | None = None) -> Any:
-        """Run the call on the loop's current controller; raises :class:`CartesioError`.
-
-        ``prepared`` is :meth:`prepare`'s result, computed by the submitting thread (the
-        control thread then does only what needs the loop's state).
-        """
-        if prepared is None:
-            self.validate()
-            prepared = self.prepare()
-        if self.task is None:
-            if self.method == "reset":
-                loop.robot.update(loop.q)
-                return loop.controller.reset()
-            if self.method == "set_module":
-                return loop.module(str(self.args["name"])).set_enabled(bool(self.args["enabled"]))
-            return loop.load_controller(str(self.args["name"]), prepared.get("stack")).name
-        handle: Any = loop.controller.get_task(self.task)
-        if not hasattr(handle, self.method):
-            raise CartesioError(f"a {handle.kind} task has no '{self.method}'", task=self.task)
-        return getattr(handle, self.method)(**prepared)
-
     def prepare(self) -> dict[str, Any]:
         """The arguments as the handle takes them: poses decoded, a stack file loaded.
 
@@ -263,31 +257,6 @@ def command_from_call(
         if key in values and np.ndim(values[key]) > 0:
             values[key] = [float(x) for x in np.asarray(values[key], dtype=float)]
     return Command(method, task, values, source)
-
-
-class CommandingHandle:
-    """A task handle whose commands go through :meth:`ControlLoop.execute` (so they are
-    recorded and replayable); queries go straight to the handle."""
-
-    def __init__(self, loop: ControlLoop, handle: Any, source: str = "api") -> None:
-        self._loop = loop
-        self._handle = handle
-        self._source = source
-
-    def __getattr__(self, name: str) -> Any:
-        if name in TASK_METHODS and hasattr(self._handle, name):
-            task = self._handle.name
-
-            def call(*args: Any, **kwargs: Any) -> Any:
-                command = command_from_call(task, name, *args, source=self._source, **kwargs)
-                result = self._loop.execute(command)
-                if isinstance(result, Future):  # planned outside the tick: wait for the plan
-                    self._loop.controller.wait_until(result.done, PLAN_WAIT)
-                    return result.result(timeout=0)
-                return result
-
-            return call
-        return getattr(self._handle, name)
 
 
 def _pairs(waypoints: Any, task: str) -> list[tuple[Any, Any]]:

@@ -159,7 +159,10 @@ class ControlLoop:
         error: str | None = None
         try:
             self.robot.update(self.q)
-            return command.apply(self, prepared)
+            if prepared is None:
+                command.validate()
+                prepared = command.prepare()
+            return self._dispatch(command, prepared)
         except CartesioError as exc:
             error = exc.format()
             raise
@@ -169,6 +172,23 @@ class ControlLoop:
         finally:
             for listener in self.command_listeners:
                 listener(self.time, command, error)
+
+    def _dispatch(self, command: Command, args: dict[str, Any]) -> Any:
+        """Run a validated, prepared command: a global one on the loop, a task's on its handle
+        of the current controller."""
+        if command.task is None:
+            if command.method == "reset":
+                return self.controller.reset()
+            if command.method == "set_module":
+                return self.module(str(args["name"])).set_enabled(bool(args["enabled"]))
+            return self.load_controller(str(args["name"]), args.get("stack")).name
+        handle = self.controller.get_task(command.task)
+        method = getattr(handle, command.method, None)
+        if method is None:
+            raise CartesioError(
+                f"a {handle.kind} task has no '{command.method}'", task=command.task
+            )
+        return method(**args)
 
     def _apply_commands(self) -> None:
         for item in self.commands.drain():

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from cartesio_cli.interface.handles import CartesianHandle, PosturalHandle, ReferenceHandle
+from cartesio_cli.interface.handles import LinkPoseHandle, PosturalHandle, ReferenceHandle
 from cartesio_cli.stack.registry import Reference, reference_of
 
 if TYPE_CHECKING:
@@ -88,7 +88,7 @@ def take_snapshot(
             tasks[name] = TaskSnapshot(
                 **common,
                 base_link=handle.get_base_link(),
-                distal_link=handle.get_distal_link() if isinstance(handle, CartesianHandle) else "",
+                distal_link=handle.get_distal_link() if isinstance(handle, LinkPoseHandle) else "",
                 control_mode=handle.get_control_mode().value,
                 state=handle.get_task_state().value,
                 pose=handle.get_current_pose(),

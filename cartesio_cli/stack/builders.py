@@ -11,11 +11,30 @@ Keywords are the stack's YAML keys (``lambda_`` for ``lambda``), validated as in
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.stack.registry import TaskKind
 from cartesio_cli.stack.task_parser import build_spec
+
+
+class LabelledBuilder(Protocol):
+    """A builder whose only argument is the label (by default the type's name)."""
+
+    def __call__(self, label: str = ..., **kw: Any) -> TaskSpec:
+        """The spec labelled ``label``, with the stack's YAML keys ``kw``."""
+        ...
+
+
+def _labelled(kind: TaskKind, doc: str) -> LabelledBuilder:
+    """The builder of a ``kind`` task taking only a label, defaulting to the type's name."""
+
+    def build(label: str = kind.value, **kw: Any) -> TaskSpec:
+        return build_spec(kind, label, **kw)
+
+    build.__name__ = build.__qualname__ = kind.value
+    build.__doc__ = doc
+    return build
 
 
 def Cartesian(label: str, distal_link: str, base_link: str = "world", **kw: Any) -> TaskSpec:  # noqa: N802
@@ -23,26 +42,12 @@ def Cartesian(label: str, distal_link: str, base_link: str = "world", **kw: Any)
     return build_spec(TaskKind.CARTESIAN, label, distal_link=distal_link, base_link=base_link, **kw)
 
 
-def Com(label: str = "Com", **kw: Any) -> TaskSpec:  # noqa: N802
-    """A centre-of-mass position task (world frame)."""
-    return build_spec(TaskKind.COM, label, **kw)
-
-
-def Postural(label: str = "Postural", **kw: Any) -> TaskSpec:  # noqa: N802
-    """A joint-space posture task."""
-    return build_spec(TaskKind.POSTURAL, label, **kw)
-
-
 def Gaze(label: str, distal_link: str, base_link: str = "world", **kw: Any) -> TaskSpec:  # noqa: N802
     """Point the x axis of ``distal_link`` at a target point (2-D task)."""
     return build_spec(TaskKind.GAZE, label, distal_link=distal_link, base_link=base_link, **kw)
 
 
-def JointLimits(label: str = "JointLimits", **kw: Any) -> TaskSpec:  # noqa: N802
-    """Joint position limits as velocity bounds."""
-    return build_spec(TaskKind.JOINT_LIMITS, label, **kw)
-
-
-def VelocityLimits(label: str = "VelocityLimits", **kw: Any) -> TaskSpec:  # noqa: N802
-    """Joint velocity limits as bounds."""
-    return build_spec(TaskKind.VELOCITY_LIMITS, label, **kw)
+Com = _labelled(TaskKind.COM, "A centre-of-mass position task (world frame).")
+Postural = _labelled(TaskKind.POSTURAL, "A joint-space posture task.")
+JointLimits = _labelled(TaskKind.JOINT_LIMITS, "Joint position limits as velocity bounds.")
+VelocityLimits = _labelled(TaskKind.VELOCITY_LIMITS, "Joint velocity limits as bounds.")

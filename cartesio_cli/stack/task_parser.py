@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import close_matches
 from cartesio_cli.stack.problem import TaskSpec, Weight
 from cartesio_cli.stack.registry import find_task_type, type_names
@@ -125,7 +126,7 @@ def _parse_common(spec: TaskSpec, raw: Mapping[str, Any], rows_are_joints: bool)
 
 def finite_number(value: Any, fail: Any, minimum: float | None = None) -> float:
     """``value`` as a float: a finite number (``>= minimum``), else ``fail(message)`` raised."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not rules.is_real(value) or not math.isfinite(value):
         raise fail(f"expected a finite number, got {quote(value)}")
     if minimum is not None and value < minimum:
         raise fail(f"expected a number >= {minimum}, got {quote(value)}")
@@ -134,12 +135,7 @@ def finite_number(value: Any, fail: Any, minimum: float | None = None) -> float:
 
 def _parse_weight(spec: TaskSpec, value: Any, rows_are_joints: bool) -> Weight:
     def ok_number(x: Any) -> bool:
-        return (
-            isinstance(x, int | float)
-            and not isinstance(x, bool)
-            and math.isfinite(x)
-            and 0 <= x <= MAX_WEIGHT
-        )
+        return rules.is_real(x) and math.isfinite(x) and 0 <= x <= MAX_WEIGHT
 
     if ok_number(value):
         return float(value)

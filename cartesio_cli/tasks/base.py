@@ -3,15 +3,59 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any, ClassVar
 
 import numpy as np
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import FLOATING_BASE_NAMES, RobotModel
 from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Reference, Role, TaskType
 
 
-class Task(ABC):
+class StackItem:
+    """What tasks and bound constraints share: the spec they are built from and the robot.
+
+    ``kind`` and ``role`` are the class's registry name and role (see :func:`builtin_type`).
+    """
+
+    kind = "StackItem"
+    role: ClassVar[Role]
+
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        self.spec = spec
+        self.robot = robot
+        self.name = spec.name
+        self.label = spec.label
+        self.active = spec.active
+
+    def _joint_indices(self, names: list[str], key: str) -> list[int]:
+        """Velocity indices of joints named by the spec's ``key`` (an error located there)."""
+        try:
+            return [self.robot.dof_index(j) for j in names]
+        except CartesioError as exc:
+            raise self.spec.error(exc.message, key, suggestions=exc.suggestions) from None
+
+
+def builtin_type(
+    implementation: type[StackItem], reference: Reference, *, summary: str, **fields: Any
+) -> TaskType:
+    """The registry record of a built-in class: named by its ``kind``, in its ``role``.
+
+    ``fields`` are the record's other :class:`TaskType` fields (``keys``, ``parent_key``,
+    ``rows_are_joints``, ``check``).
+    """
+    return TaskType(
+        name=implementation.kind,
+        role=implementation.role,
+        reference=reference,
+        implementation=implementation,
+        summary=summary,
+        **fields,
+    )
+
+
+class Task(StackItem, ABC):
     """A task of ``full_size`` rows, solved for joint velocities ``v`` (size nv).
 
     Each tick, :meth:`compute` fills the full Jacobian ``J``, the error ``e`` and the
@@ -23,14 +67,11 @@ class Task(ABC):
     """
 
     kind = "Task"
+    role = Role.TASK
     full_size = 0
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
-        self.spec = spec
-        self.robot = robot
-        self.name = spec.name
-        self.label = spec.label
-        self.active = spec.active
+        super().__init__(spec, robot)
         self.lambda_ = spec.lambda_
         self.J = np.zeros((self.full_size, robot.nv))
         self.e = np.zeros(self.full_size)
@@ -62,12 +103,6 @@ class Task(ABC):
                 raise spec.error(f"repeated index in {chosen}", key)
             return np.array(chosen, dtype=int)
         return np.array([i for i in range(n) if i not in removed], dtype=int)
-
-    def _joint_indices(self, names: list[str], key: str) -> list[int]:
-        try:
-            return [self.robot.dof_index(j) for j in names]
-        except CartesioError as exc:
-            raise self.spec.error(exc.message, key, suggestions=exc.suggestions) from None
 
     def _select_columns(self) -> np.ndarray | None:
         """Boolean mask of the velocity entries this task may use, or ``None`` for all."""

@@ -7,11 +7,12 @@ import pinocchio as pin
 from cartesio_cli import validation as rules
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
-from cartesio_cli.tasks.base import Task
+from cartesio_cli.stack.registry import Key, Reference, TaskKind
+from cartesio_cli.tasks.base import builtin_type
+from cartesio_cli.tasks.link import LinkTask, link_keys
 
 
-class CartesianTask(Task):
+class CartesianTask(LinkTask):
     """Pose of ``distal_link`` in ``base_link``; rows are [linear xyz, angular xyz].
 
     The error is expressed in the base frame: position ``p_ref - p`` and orientation
@@ -24,19 +25,11 @@ class CartesianTask(Task):
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
-        self.distal_link: str = spec.params["distal_link"]
-        self.base_link: str = spec.params["base_link"]
-        self.distal_id = self.check_link("distal_link", self.distal_link)
-        self.base_id = self.check_link("base_link", self.base_link)
         if self.distal_id == self.base_id:
             raise spec.error("distal_link and base_link are the same frame", "distal_link")
         self.gains[3:] = spec.params["orientation_gain"]
         self.reference = self.current_pose()
         self.velocity_reference = self.v_ff  # the feed-forward twist, written by the interface
-
-    def current_pose(self) -> pin.SE3:
-        """Pose of the distal link in the base frame for the robot's current state."""
-        return self.robot.pose(self.distal_id, self.base_id)
 
     def set_base(self, base_link: str) -> None:
         """Express the task in another base link, keeping the reference still in the world."""
@@ -60,14 +53,11 @@ class CartesianTask(Task):
         e[3:] = pin.log3(ref.rotation @ pose.rotation.T)
 
 
-TASK_TYPE = TaskType(
-    name=TaskKind.CARTESIAN,
-    role=Role.TASK,
-    reference=Reference.POSE,
-    implementation=CartesianTask,
+TASK_TYPE = builtin_type(
+    CartesianTask,
+    Reference.POSE,
     keys={
-        "distal_link": Key(rules.name, help="the link whose pose is controlled"),
-        "base_link": Key(rules.name, "world", "the frame the pose is expressed in"),
+        **link_keys("the link whose pose is controlled", "the frame the pose is expressed in"),
         "orientation_gain": Key(
             lambda v, k: rules.number(v, k, 0.0), 1.0, "gain of the angular rows"
         ),

@@ -9,8 +9,8 @@ import numpy as np
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
-from cartesio_cli.tasks.base import Task
+from cartesio_cli.stack.registry import Key, Reference, TaskKind
+from cartesio_cli.tasks.base import Task, builtin_type
 
 
 class ComTask(Task):
@@ -45,11 +45,9 @@ def _world_only(value: Any, key: str) -> str:
     return "world"
 
 
-TASK_TYPE = TaskType(
-    name=TaskKind.COM,
-    role=Role.TASK,
-    reference=Reference.POINT,
-    implementation=ComTask,
+TASK_TYPE = builtin_type(
+    ComTask,
+    Reference.POINT,
     keys={"base_link": Key(_world_only, "world", "always 'world' (CartesI/O accepts the key)")},
     summary="the centre of mass's position in the world",
 )

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from cartesio_cli import validation as rules
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
-from cartesio_cli.tasks.base import Task
+from cartesio_cli.stack.registry import Reference, TaskKind
+from cartesio_cli.tasks.base import builtin_type
+from cartesio_cli.tasks.link import LinkTask, link_keys
 
 
-class GazeTask(Task):
+class GazeTask(LinkTask):
     """Two angular rows: rotate the link's x axis onto the direction of the target point.
 
     The reference is a pose in the base frame whose translation is the point to look at
@@ -24,17 +24,9 @@ class GazeTask(Task):
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
-        self.distal_link: str = spec.params["distal_link"]
-        self.base_link: str = spec.params["base_link"]
-        self.distal_id = self.check_link("distal_link", self.distal_link)
-        self.base_id = self.check_link("base_link", self.base_link)
         self.reference = pin.SE3.Identity()
         self.reset_reference()
         self.velocity_reference = np.zeros(6)
-
-    def current_pose(self) -> pin.SE3:
-        """Pose of the gazing link in the base frame."""
-        return self.robot.pose(self.distal_id, self.base_id)
 
     def reset_reference(self) -> None:
         pose = self.current_pose()
@@ -56,14 +48,11 @@ class GazeTask(Task):
         self.e[:] = plane @ rot_err
 
 
-TASK_TYPE = TaskType(
-    name=TaskKind.GAZE,
-    role=Role.TASK,
-    reference=Reference.GAZE,
-    implementation=GazeTask,
-    keys={
-        "distal_link": Key(rules.name, help="the link whose x axis looks at the target"),
-        "base_link": Key(rules.name, "world", "the frame the target point is expressed in"),
-    },
+TASK_TYPE = builtin_type(
+    GazeTask,
+    Reference.GAZE,
+    keys=link_keys(
+        "the link whose x axis looks at the target", "the frame the target point is expressed in"
+    ),
     summary="point a link's x axis at a target point",
 )

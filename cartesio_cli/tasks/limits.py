@@ -12,29 +12,20 @@ from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
-from cartesio_cli.tasks.base import floating_base_mask
+from cartesio_cli.tasks.base import StackItem, builtin_type, floating_base_mask
 
 #: Fastest joint velocity limit a stack may set (rad/s, m/s): a wheel at 100 rad/s is fast.
 MAX_JOINT_VELOCITY = 1e3
 
 
-class BoundConstraint:
+class BoundConstraint(StackItem):
     """Fills velocity bounds ``lb <= v <= ub`` each tick (intersected with other bounds)."""
 
     kind = "Bounds"
-
-    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
-        self.spec = spec
-        self.robot = robot
-        self.name = spec.name
-        self.label = spec.label
-        self.active = spec.active
+    role = Role.BOUND
 
     def _dof(self, joint: str) -> int:
-        try:
-            return self.robot.dof_index(joint)
-        except CartesioError as exc:
-            raise self.spec.error(exc.message, "limits", suggestions=exc.suggestions) from None
+        return self._joint_indices([joint], "limits")[0]
 
     def apply(self, lb: np.ndarray, ub: np.ndarray, dt: float) -> None:
         """Tighten ``lb``/``ub`` in place."""
@@ -130,25 +121,21 @@ BOUND_SCALING = Key(
     1.0,
     "fraction of the distance to a limit (or of the velocity limit) usable in one period",
 )
-JOINT_LIMITS_TYPE = TaskType(
-    name=TaskKind.JOINT_LIMITS,
-    role=Role.BOUND,
-    reference=Reference.NONE,
-    implementation=JointLimitsConstraint,
-    keys={
-        "limits": Key(_position_limits, {}, "joint -> [min, max] overriding the URDF's"),
-        "bound_scaling": BOUND_SCALING,
-    },
+
+
+def _limits_type(implementation: type[BoundConstraint], *, limits: Key, summary: str) -> TaskType:
+    """The record of a limits constraint: its ``limits`` key and :data:`BOUND_SCALING`."""
+    keys = {"limits": limits, "bound_scaling": BOUND_SCALING}
+    return builtin_type(implementation, Reference.NONE, summary=summary, keys=keys)
+
+
+JOINT_LIMITS_TYPE = _limits_type(
+    JointLimitsConstraint,
+    limits=Key(_position_limits, {}, "joint -> [min, max] overriding the URDF's"),
     summary="joint position limits as velocity bounds",
 )
-VELOCITY_LIMITS_TYPE = TaskType(
-    name=TaskKind.VELOCITY_LIMITS,
-    role=Role.BOUND,
-    reference=Reference.NONE,
-    implementation=VelocityLimitsConstraint,
-    keys={
-        "limits": Key(_velocity_limits, None, "one limit for every joint, or joint -> limit"),
-        "bound_scaling": BOUND_SCALING,
-    },
+VELOCITY_LIMITS_TYPE = _limits_type(
+    VelocityLimitsConstraint,
+    limits=Key(_velocity_limits, None, "one limit for every joint, or joint -> limit"),
     summary="joint velocity limits as bounds",
 )

@@ -6,8 +6,8 @@ import numpy as np
 
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Reference, Role, TaskKind, TaskType
-from cartesio_cli.tasks.base import Task, floating_base_mask
+from cartesio_cli.stack.registry import Reference, TaskKind
+from cartesio_cli.tasks.base import Task, builtin_type, floating_base_mask
 
 
 class PosturalTask(Task):
@@ -51,11 +51,9 @@ class PosturalTask(Task):
         self.e[:] = self.robot.difference(self.robot.q, self.reference)
 
 
-TASK_TYPE = TaskType(
-    name=TaskKind.POSTURAL,
-    role=Role.TASK,
-    reference=Reference.POSTURE,
-    implementation=PosturalTask,
+TASK_TYPE = builtin_type(
+    PosturalTask,
+    Reference.POSTURE,
     rows_are_joints=True,
     summary="joint positions towards a reference posture",
 )

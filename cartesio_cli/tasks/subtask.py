@@ -5,8 +5,8 @@ from __future__ import annotations
 from cartesio_cli import validation as rules
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
-from cartesio_cli.tasks.base import Task
+from cartesio_cli.stack.registry import Key, Reference, TaskKind
+from cartesio_cli.tasks.base import Task, builtin_type
 
 
 class Subtask(Task):
@@ -30,11 +30,9 @@ def _needs_indices(spec: TaskSpec) -> None:
         raise spec.error("a Subtask needs 'indices'", "indices")
 
 
-TASK_TYPE = TaskType(
-    name=TaskKind.SUBTASK,
-    role=Role.TASK,
-    reference=Reference.NONE,
-    implementation=Subtask,
+TASK_TYPE = builtin_type(
+    Subtask,
+    Reference.NONE,
     keys={"task": Key(rules.name, help="the label of the task whose rows it takes")},
     parent_key="task",
     check=_needs_indices,

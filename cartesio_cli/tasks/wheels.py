@@ -35,8 +35,8 @@ from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
-from cartesio_cli.tasks.base import Task
+from cartesio_cli.stack.registry import Key, Reference, TaskKind
+from cartesio_cli.tasks.base import Task, builtin_type
 from cartesio_cli.validation import quote
 
 __all__ = [
@@ -361,11 +361,9 @@ def _wrap(angle: float) -> float:
 
 
 _NORMAL = Key(_unit_normal, (0.0, 0.0, 1.0), "the ground's normal (world)")
-ROLLING_TYPE = TaskType(
-    name=TaskKind.WHEEL_ROLLING,
-    role=Role.TASK,
-    reference=Reference.NONE,
-    implementation=WheelRollingTask,
+ROLLING_TYPE = builtin_type(
+    WheelRollingTask,
+    Reference.NONE,
     keys={
         "wheel_name": Key(rules.name, help="the link spinning with the wheel, origin on its axis"),
         "wheel_radius": Key(_positive, help="metres"),
@@ -374,11 +372,9 @@ ROLLING_TYPE = TaskType(
     },
     summary="a wheel rolls without slipping",
 )
-STEERING_TYPE = TaskType(
-    name=TaskKind.CENTAURO_STEERING,
-    role=Role.TASK,
-    reference=Reference.NONE,
-    implementation=SteeringTask,
+STEERING_TYPE = builtin_type(
+    SteeringTask,
+    Reference.NONE,
     keys={
         "wheel_name": Key(rules.name, help="the wheel link below the steering joint"),
         "max_steering_speed": Key(_positive, 3.0, "rad/s"),

@@ -7,28 +7,21 @@ from typing import Annotated
 import typer
 
 from cartesio_cli.cli_options import (
-    BackendOpt,
-    ConnectOpt,
-    DomainOpt,
-    LocalStackArg,
-    PlayTargetsOpt,
-    RateOpt,
-    RobotOpt,
     SpeedOpt,
     name_text,
     number_in,
 )
+from cartesio_cli.client.connection import ClientFactory, LinkOptions, link_options
 from cartesio_cli.entry import run_command
-from cartesio_cli.repl.connection import ClientFactory, open_link
 from cartesio_cli.teleop.app import run_keyboard
 
 # Replaced in tests (or by another middleware) to build the --connect client.
 CLIENT_FACTORY: ClientFactory | None = None
 
 
+@link_options
 def teleop(
-    stack: LocalStackArg = None,
-    connect: ConnectOpt = False,
+    link: LinkOptions,
     task: Annotated[
         str | None,
         typer.Option(
@@ -48,27 +41,10 @@ def teleop(
     gamepad: Annotated[
         bool, typer.Option("--gamepad/--no-gamepad", help="Use a gamepad if one is found.")
     ] = True,
-    domain_id: DomainOpt = None,
-    rate: RateOpt = 1000.0,
-    backend: BackendOpt = "kinematic",
-    robot: RobotOpt = None,
-    play_targets: PlayTargetsOpt = False,
 ) -> None:
     """Jog a task with the keyboard: w/s a/d r/f move, u/o i/k j/l rotate, +/- speed, q quits."""
-    from cartesio_cli.session import RobotSource
-
-    link = open_link(
-        stack,
-        connect,
-        domain_id,
-        RobotSource(robot_file=robot) if robot is not None else None,
-        rate,
-        backend,
-        play_targets,
-        CLIENT_FACTORY,
-    )
-    with link:
-        run_keyboard(link.client("teleop"), task=task, speed=speed, hold=hold, gamepad=gamepad)
+    with link.open(CLIENT_FACTORY) as opened:
+        run_keyboard(opened.client("teleop"), task=task, speed=speed, hold=hold, gamepad=gamepad)
 
 
 def main() -> None:

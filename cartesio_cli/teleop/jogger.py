@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from cartesio_cli.client.streaming import velocity_sender
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.repl.streaming import velocity_sender
 from cartesio_cli.stack.registry import reference_of
 from cartesio_cli.teleop.keymap import ANGULAR_RATIO, SPEEDS, speed_step, twist
 

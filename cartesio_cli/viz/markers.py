@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from cartesio_cli.repl.streaming import pose_sender
+from cartesio_cli.client.streaming import pose_sender
 from cartesio_cli.runtime.snapshot import TaskSnapshot
 from cartesio_cli.stack.registry import Reference, reference_of
 from cartesio_cli.viz.kinematics import FrameKinematics

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from cartesio_cli.repl.streaming import posture_sender
+from cartesio_cli.client.streaming import posture_sender
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
 from cartesio_cli.stack.registry import Reference
 from cartesio_cli.viz.kinematics import FrameKinematics

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from cartesio_cli.cli_options import DEFAULT_WEB_HOST, DEFAULT_WEB_PORT
+from cartesio_cli.client.connection import Link
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.repl.connection import Link
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.client import CartesianClient, LocalTransport
 from cartesio_cli.runtime.runner import RealtimeRunner
@@ -106,7 +106,7 @@ def start_web(
 
     ``target`` is a :class:`~cartesio_cli.session.Session` (its loop then runs in a new
     :class:`RealtimeRunner`, stopped by :meth:`WebHandle.close`), a running runner, a
-    :class:`~cartesio_cli.repl.connection.Link`, or any client with the CartesianClient API
+    :class:`~cartesio_cli.client.connection.Link`, or any client with the CartesianClient API
     (then pass ``robot`` to see the robot; without it only markers are shown, in base-link
     coordinates). ``host`` defaults to 127.0.0.1: other machines cannot connect unless a
     non-loopback address (such as 0.0.0.0) is given. ``port`` 0 picks a free port; a busy

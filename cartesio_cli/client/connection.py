@@ -10,16 +10,18 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cartesio_cli import cli_options
 from cartesio_cli.errors import CartesioError
 
 if TYPE_CHECKING:
     from cartesio_cli.robot.model import RobotModel
+    from cartesio_cli.robot.source import RobotSource
     from cartesio_cli.runtime.client import CartesianClient
     from cartesio_cli.runtime.runner import RealtimeRunner
-    from cartesio_cli.session import RobotSource
 
 # A client factory: source tag ("repl", "web", "teleop") -> a client with the CartesianClient API.
 ClientFactory = Callable[[str], Any]
@@ -153,7 +155,10 @@ def open_link(
     play_targets: bool = False,
     factory: ClientFactory | None = None,
 ) -> Link:
-    """A local link for ``stack``, or a remote one with ``connect`` (exactly one of them)."""
+    """A local link for ``stack``, or a remote one with ``connect`` (exactly one of them).
+
+    ``robot``: by default the stack's ``robot:``.
+    """
     if connect and stack is not None:
         raise CartesioError("give either a stack file or --connect, not both")
     if connect:
@@ -161,3 +166,51 @@ def open_link(
     if stack is None:
         raise CartesioError("give a stack file to run locally, or --connect to use a server")
     return local_link(stack, robot, rate, backend, play_targets)
+
+
+@dataclass(frozen=True)
+class LinkOptions:
+    """A command line's choice of controller: a stack run here, or ``--connect`` to a server."""
+
+    stack: Path | None = None
+    connect: bool = False
+    domain_id: int | None = None
+    rate: float = 1000.0
+    backend: str = "kinematic"
+    play_targets: bool = False
+    robot: RobotSource | None = None
+
+    def open(self, factory: ClientFactory | None = None) -> Link:
+        """The link (``factory`` builds the ``--connect`` clients; default: ROS 2)."""
+        return open_link(
+            self.stack,
+            self.connect,
+            self.domain_id,
+            self.robot,
+            self.rate,
+            self.backend,
+            self.play_targets,
+            factory,
+        )
+
+
+def _link_options(**given: Any) -> LinkOptions:
+    robot = {name: given.pop(name) for name, _, _ in cli_options.ROBOT_OPTIONS}
+    return LinkOptions(**given, robot=cli_options.robot_source(**robot))
+
+
+def link_options(command: Callable[..., Any]) -> Callable[..., Any]:
+    """Give a command the options choosing its controller (the stack, ``--connect``,
+    ``--domain-id``, ``--rate``, ``--backend``, ``--play-targets`` and the robot options),
+    defined once; it receives them as one ``link: LinkOptions`` parameter."""
+    options = (
+        ("stack", cli_options.LocalStackArg, None),
+        ("connect", cli_options.ConnectOpt, False),
+        ("domain_id", cli_options.DomainOpt, None),
+        ("rate", cli_options.RateOpt, 1000.0),
+        ("backend", cli_options.BackendOpt, "kinematic"),
+        ("play_targets", cli_options.PlayTargetsOpt, False),
+        *cli_options.ROBOT_OPTIONS,
+    )
+    group = cli_options.option_group(options, "link", _link_options, LinkOptions=LinkOptions)
+    return group(command)

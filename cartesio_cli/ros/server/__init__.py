@@ -4,45 +4,52 @@ Four threads: the control loop (:class:`RealtimeRunner`, fixed rate), two ROS ex
 the reference topics on an events executor (node ``/cartesian_references``), services, reach
 actions and parameters on node ``/cartesian`` — which only submit commands, and the
 publisher (snapshots -> messages). :func:`serve` runs one until SIGINT/SIGTERM (or for a
-duration); ``python -m cartesio_cli.ros.server STACK`` does it from the command line.
+duration); ``python -m cartesio_cli.ros.server STACK`` (:mod:`~cartesio_cli.ros.server.__main__`)
+builds a session and does it from the command line.
+
+The server takes any :class:`ServedSession` (a :class:`~cartesio_cli.session.Session` is one):
+it needs the session's loop, robot and stack, not the composition root that built them.
 """
 
 from __future__ import annotations
 
-import json
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
-from typing import Annotated, Any
+from typing import Any, Protocol
 
-import typer
-
-from cartesio_cli.cli_options import (
-    MAX_RATE,
-    MAX_SECONDS,
-    BackendOpt,
-    DomainOpt,
-    PlayTargetsOpt,
-    RateOpt,
-    RobotOpt,
-    StackArg,
-    StackDirOpt,
-    SubnetOpt,
-    number_in,
-    stack_folders,
-)
-from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.ros.names import NODE_NAME, STREAMS_NODE_NAME, check_task_name
 from cartesio_cli.ros.node import RosNode
+from cartesio_cli.runtime.loop import ControlLoop
 from cartesio_cli.runtime.runner import RealtimeRunner, TimingSummary
-from cartesio_cli.session import RobotSource, Session
+from cartesio_cli.stack.problem import Problem
 from cartesio_cli.stack.registry import Reference
+
+
+class ServedSession(Protocol):
+    """What the server needs of a session (:class:`~cartesio_cli.session.Session` has it)."""
+
+    @property
+    def loop(self) -> ControlLoop:
+        """The control loop the server runs in its real-time thread."""
+        ...
+
+    @property
+    def robot(self) -> RobotModel:
+        """The robot model (for the TF tree)."""
+        ...
+
+    @property
+    def problem(self) -> Problem:
+        """The stack (its file is one a remote client may load again)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -74,12 +81,12 @@ class ServerConfig:
 class CartesianServer:
     """The ROS 2 API of one running controller (start, then stop; or use as a context)."""
 
-    def __init__(self, session: Session, config: ServerConfig | None = None) -> None:
+    def __init__(self, session: ServedSession, config: ServerConfig | None = None) -> None:
         self.session = session
         self.config = config or ServerConfig()
         loop_rate = 1.0 / session.loop.dt
         self.config.check(loop_rate)
-        for name in session.controller.get_task_list():
+        for name in session.loop.controller.get_task_list():
             check_task_name(name)
         every = 1
         if self.config.publish_rate is not None:
@@ -160,7 +167,7 @@ class CartesianServer:
 
 
 def serve(
-    session: Session,
+    session: ServedSession,
     config: ServerConfig | None = None,
     duration: float | None = None,
     on_ready: Callable[[CartesianServer], None] | None = None,
@@ -209,78 +216,3 @@ def serve(
     if error is not None:
         raise CartesioError(f"the control loop stopped: {type(error).__name__}: {error}")
     return summary
-
-
-# ---------------------------------------------------------------------- command line
-def _print_ready(server: CartesianServer) -> None:
-    import os
-
-    tasks = list(server.bridge.latest.tasks)
-    print(
-        f"cartesio ROS 2 server ready: {len(tasks)} tasks ({', '.join(tasks)}), "
-        f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, "
-        f"discovery {os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}",
-        flush=True,
-    )
-
-
-def run_server(
-    stack: StackArg,
-    rate: RateOpt = 1000.0,
-    duration: Annotated[
-        float | None,
-        typer.Option(
-            help="Stop after this many seconds (default: on SIGINT).",
-            parser=number_in(0, MAX_SECONDS, low_open=True, unit="s"),
-        ),
-    ] = None,
-    domain_id: DomainOpt = None,
-    subnet: SubnetOpt = False,
-    publish_rate: Annotated[
-        float | None,
-        typer.Option(
-            help="solution rate, Hz (default: every tick).",
-            parser=number_in(0, MAX_RATE, low_open=True, unit="Hz"),
-        ),
-    ] = None,
-    tf_rate: Annotated[
-        float,
-        typer.Option(help="/tf rate, Hz.", parser=number_in(0, MAX_RATE, low_open=True)),
-    ] = 100.0,
-    state_rate: Annotated[
-        float,
-        typer.Option(
-            help="state and task topics rate, Hz.", parser=number_in(0, MAX_RATE, low_open=True)
-        ),
-    ] = 100.0,
-    backend: BackendOpt = "kinematic",
-    robot: RobotOpt = None,
-    play_targets: PlayTargetsOpt = False,
-    stack_dir: StackDirOpt = None,
-) -> None:
-    """Serve a stack's controller on ROS 2 (the server side of ``cartesio run --ros``)."""
-    session = Session.build(stack, RobotSource(robot_file=robot), rate, backend)
-    if not play_targets:
-        session.loop.schedule = None  # a server is driven by its clients
-    config = ServerConfig(
-        domain_id=domain_id,
-        subnet=subnet,
-        publish_rate=publish_rate,
-        tf_rate=tf_rate,
-        state_rate=state_rate,
-        task_rate=state_rate,
-        stack_dirs=stack_folders(stack_dir),
-    )
-    summary = serve(session, config, duration, _print_ready)
-    print("timing: " + json.dumps(asdict(summary)), flush=True)
-
-
-def main() -> None:
-    """``python -m cartesio_cli.ros.server``: user errors print one line, exit code 2."""
-    app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
-    app.command()(run_server)
-    run_app(app, "python -m cartesio_cli.ros.server")
-
-
-if __name__ == "__main__":
-    main()
