@@ -38,13 +38,13 @@ from cartesio_cli.behave import (
     reach_pose,
     reach_poses,
 )
-from cartesio_cli.behave.checks import AtEnd, AtStart, Change, Highest, Until, ground_truth
-from cartesio_cli.behave.measure import body_velocity, grip_force, tilt, yaw
+from cartesio_cli.behave.checks import AtEnd, AtStart, Change, Highest, ground_truth
+from cartesio_cli.behave.measure import body_velocity, tilt, yaw
 from cartesio_cli.behave.objects import (
     Box,
+    BoxMeasures,
     Hand,
     beside_faces,
-    box_bottom,
     hands_mean,
     within_reach,
 )
@@ -91,7 +91,7 @@ def hand_speed_in(frame: str) -> Callable[[Any, Robot], float | None]:
     return speed
 
 
-class Handover(Behaviour):
+class Handover(BoxMeasures, Behaviour):
     """G1: pick a 3 kg box with both hands, lift it, switch base link, turn it to the side."""
 
     stack = "../stacks/g1_handover.yaml"
@@ -99,6 +99,8 @@ class Handover(Behaviour):
     budget = 60.0
 
     box = "box"
+    hands = HANDS
+    rest = "table"  # the quantity holding where the box stood
     torso = "torso_link"
     reach = 0.45  # m, farthest box centre from the torso (horizontal) the arms can grasp
     crouch = 0.0  # m the CoM is lowered (knees bent) to reach down to the box
@@ -180,16 +182,6 @@ class Handover(Behaviour):
         hold(robot, 1.0)
 
     # ------------------------------------------------------------------ what is measured
-    def resting_height(self, robot: Robot) -> float:
-        return box_bottom(robot, self.box)
-
-    def box_height(self, robot: Robot) -> float:
-        """Of the box bottom above the table (m)."""
-        return box_bottom(robot, self.box) - self.measured["table"]
-
-    def weakest_grip(self, robot: Robot) -> float:
-        return min(grip_force(ground_truth(robot), h.collision, self.box) for h in HANDS)
-
     def box_below_hands(self, robot: Robot) -> float:
         box = float(robot.object_pose(self.box).translation[2])
         return float(hands_mean(robot, HANDS, measured=True)[2]) - box
@@ -208,13 +200,13 @@ class Handover(Behaviour):
         return math.degrees(tilt(ground_truth(robot).base_pose()))
 
     checks = {
-        "reach_box": [AtStart("table", resting_height, report=False)],
+        "reach_box": [AtStart("table", BoxMeasures.resting_height, report=False)],
         "squeeze_box": [
-            Until("squeeze force (N)", weakest_grip, above="squeeze_force", within=1.0, digits=1),
+            BoxMeasures.squeezed(),
             AtEnd("grip", box_below_hands, settle=0.3, report=False),  # once the grip settled
         ],
         "lift_box": [
-            AtEnd("lift (m)", box_height, at_least="min_lift", why="it slipped out of the hands"),
+            BoxMeasures.lifted(),
             AtEnd("box slip after lift (m)", box_slip, at_most="max_slip", why="dropped"),
         ],
         "switch_base": [
@@ -237,7 +229,7 @@ class Handover(Behaviour):
                 digits=1,
             ),
             Highest("worst box slip in turn (m)", box_slip, at_most="max_slip", why="dropped"),
-            AtEnd("box height above table after turn (m)", box_height),
+            AtEnd("box height above table after turn (m)", BoxMeasures.box_height),
             AtEnd("pelvis tilt (deg)", pelvis_tilt, at_most=10.0, why="not upright", digits=2),
         ],
     }

@@ -44,16 +44,15 @@ from cartesio_cli.behave.checks import (
     Change,
     Lowest,
     Metered,
-    Until,
     ground_truth,
     smallest_change,
 )
-from cartesio_cli.behave.measure import WheelSlipMeter, grip_force, tilt, touching, yaw
+from cartesio_cli.behave.measure import WheelSlipMeter, tilt, touching, yaw
 from cartesio_cli.behave.objects import (
     Box,
+    BoxMeasures,
     Hand,
     beside_faces,
-    box_bottom,
     forearm_pointing,
     within_reach,
 )
@@ -72,7 +71,7 @@ UP = np.array([0.0, 0.0, 1.0])
 OUT = np.array([0.0, 1.0, 0.0])  # away from the box, for the left hand (times `side`)
 
 
-class PickBox(Behaviour):
+class PickBox(BoxMeasures, Behaviour):
     """CENTAURO: pick a box from the ground, turn 90° on the wheels, put it down."""
 
     stack = "../stacks/centauro_box.yaml"
@@ -80,6 +79,8 @@ class PickBox(Behaviour):
     budget = 90.0
 
     box = "box"
+    hands = HANDS
+    rest = "ground"  # the quantity holding where the box stood
     wheeled_stack = str(HERE.parent / "stacks" / "centauro_wheeled.yaml")
     # Front knees opened by ~0.35 rad. (Bent further instead, they leave the rear hips so
     # little range in the crouch that the wheeled turn drives hip_pitch_3 into its limit.)
@@ -194,16 +195,6 @@ class PickBox(Behaviour):
     def wheel_slip(self, robot: Robot) -> WheelSlipMeter:
         return WheelSlipMeter(ground_truth(robot), WHEELS, WHEEL_JOINTS, WHEEL_RADIUS)
 
-    def resting_height(self, robot: Robot) -> float:
-        return box_bottom(robot, self.box)
-
-    def box_height(self, robot: Robot) -> float:
-        """Of the box bottom above where it stood (m)."""
-        return box_bottom(robot, self.box) - self.measured["ground"]
-
-    def weakest_grip(self, robot: Robot) -> float:
-        return min(grip_force(ground_truth(robot), h.collision, self.box) for h in HANDS)
-
     def pelvis_yaw(self, robot: Robot) -> float:
         return math.degrees(yaw(ground_truth(robot).base_pose()))
 
@@ -227,12 +218,12 @@ class PickBox(Behaviour):
             ),
             Lowest("fewest wheels on the ground in knee change", wheels_on_ground, at_least=4),
         ],
-        "reach_box": [AtStart("ground", resting_height, report=False)],
+        "reach_box": [AtStart("ground", BoxMeasures.resting_height, report=False)],
         "squeeze_box": [
-            Until("squeeze force (N)", weakest_grip, above="squeeze_force", within=1.0, digits=1),
+            BoxMeasures.squeezed(),
         ],
         "lift_box": [
-            AtEnd("lift (m)", box_height, at_least="min_lift", why="it slipped out of the hands"),
+            BoxMeasures.lifted(),
         ],
         "turn_waist": [
             Change(
@@ -244,7 +235,10 @@ class PickBox(Behaviour):
                 digits=2,
             ),
             Lowest(
-                "lowest box height in turn (m)", box_height, above=0.01, why="it touched the ground"
+                "lowest box height in turn (m)",
+                BoxMeasures.box_height,
+                above=0.01,
+                why="it touched the ground",
             ),
             Metered(
                 "max side slip distance (m)",
@@ -262,7 +256,7 @@ class PickBox(Behaviour):
             Metered("wheel turns (rad)", wheel_slip, read=WheelSlipMeter.spins, digits=2),
         ],
         "release": [
-            AtEnd("box height after release (m)", box_height, at_most=0.02),
+            AtEnd("box height after release (m)", BoxMeasures.box_height, at_most=0.02),
             AtEnd("pelvis tilt after release (deg)", pelvis_tilt, at_most=10.0, digits=2),
             AtEnd("wheels on the ground after release", wheels_on_ground, at_least=4),
         ],

@@ -22,11 +22,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli.behave.checks import AtEnd, Check, Until
 from cartesio_cli.behave.robot import Robot
 from cartesio_cli.behave.steps import BehaviourError, rotation_between
 
 __all__ = [
     "Box",
+    "BoxMeasures",
     "Hand",
     "beside_faces",
     "box_bottom",
@@ -159,3 +161,46 @@ def hands_mean(robot: Robot, hands: Sequence[Hand], measured: bool = False) -> n
     sim = robot.simulation if measured else None
     pose = robot.frame_pose if sim is None else sim.body_pose
     return np.asarray(np.mean([pose(hand.link).translation for hand in hands], axis=0))
+
+
+class BoxMeasures:
+    """Measures (for ``checks``) of a behaviour whose hands hold the box ``box``.
+
+    The behaviour names the box, its :class:`Hand` records (``hands``) and the quantity under
+    which a check keeps the box's resting height (``rest``, e.g. ``AtStart("table",
+    BoxMeasures.resting_height)``); :meth:`box_height` is then measured from there.
+    """
+
+    box: str
+    hands: Sequence[Hand]
+    rest: str
+    measured: dict[str, Any]
+
+    def resting_height(self, robot: Robot) -> float:
+        """Of the box bottom, world (m)."""
+        return box_bottom(robot, self.box)
+
+    def box_height(self, robot: Robot) -> float:
+        """Of the box bottom above where it rested (m)."""
+        return box_bottom(robot, self.box) - self.measured[self.rest]
+
+    def weakest_grip(self, robot: Robot) -> float:
+        """Contact force of the hand pressing least on the box (N, simulated)."""
+        from cartesio_cli.behave.checks import ground_truth
+        from cartesio_cli.behave.measure import grip_force
+
+        sim = ground_truth(robot)
+        return min(grip_force(sim, hand.collision, self.box) for hand in self.hands)
+
+    @staticmethod
+    def squeezed(bound: str = "squeeze_force") -> Check:
+        """The check of a squeeze: each hand presses at least ``bound`` N within 1 s."""
+        return Until(
+            "squeeze force (N)", BoxMeasures.weakest_grip, above=bound, within=1.0, digits=1
+        )
+
+    @staticmethod
+    def lifted(bound: str = "min_lift") -> Check:
+        """The check of a lift: the box rose at least ``bound`` m with the hands."""
+        why = "it slipped out of the hands"
+        return AtEnd("lift (m)", BoxMeasures.box_height, at_least=bound, why=why)
