@@ -42,7 +42,7 @@ from cartesio_cli.cli_options import (
 )
 from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.record.cli import register as register_record_commands
+from cartesio_cli.record_commands import register as register_record_commands
 from cartesio_cli.repl.command import repl
 from cartesio_cli.ros.cli import ros_app
 from cartesio_cli.stack.loader import load_problem

@@ -342,6 +342,14 @@ BackendOpt = Annotated[
     str,
     typer.Option("--backend", help="kinematic or mujoco.", parser=choice(*BACKENDS)),
 ]
+BehaviourBackendOpt = Annotated[
+    str,
+    typer.Option(
+        "--backend",
+        help="kinematic or mujoco (in-process runs; behaviours are meant for physics).",
+        parser=choice(*BACKENDS),
+    ),
+]
 OptionalBackendOpt = Annotated[
     str | None,
     typer.Option(

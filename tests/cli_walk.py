@@ -19,7 +19,7 @@ from typing import Any
 
 import cartesio_cli.record.diff
 import cartesio_cli.record.plot
-import cartesio_cli.record.replay  # noqa: F401 - imported once here, not in every child
+import cartesio_cli.replay  # noqa: F401 - imported once here, not in every child
 from cartesio_cli.cli import app
 from cartesio_cli.entry import run_app
 

@@ -15,10 +15,10 @@ from typer.testing import CliRunner
 
 from cartesio_cli.record import attach_recorder, topics
 from cartesio_cli.record.bag import Bag, is_finished, recording_metadata
-from cartesio_cli.record.cli import record_app
 from cartesio_cli.record.diff import diff_bags
 from cartesio_cli.record.msgs import typestore
-from cartesio_cli.record.replay import replay
+from cartesio_cli.record_commands import record_app
+from cartesio_cli.replay import replay
 from cartesio_cli.runtime.client import CartesianClient, LocalTransport
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.runner import RealtimeRunner

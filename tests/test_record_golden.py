@@ -17,7 +17,7 @@ from conftest import ROOT
 
 from cartesio_cli.record.bag import is_finished, recording_metadata
 from cartesio_cli.record.diff import diff_bags
-from cartesio_cli.record.replay import replay
+from cartesio_cli.replay import replay
 
 GOLDEN = ROOT / "recordings"
 NAMES = ("centauro", "g1", "panda")
@@ -30,7 +30,7 @@ import json, sys
 from pathlib import Path
 from threadpoolctl import threadpool_info
 from cartesio_cli.record.diff import diff_bags
-from cartesio_cli.record.replay import replay
+from cartesio_cli.replay import replay
 
 out = Path(sys.argv[1])
 results = {"kernels": sorted({str(i.get("architecture")) for i in threadpool_info()})}

@@ -13,7 +13,7 @@ pytest.importorskip("mujoco")
 from cartesio_cli.record import attach_recorder, topics  # noqa: E402
 from cartesio_cli.record.bag import Bag  # noqa: E402
 from cartesio_cli.record.diff import diff_bags  # noqa: E402
-from cartesio_cli.record.replay import replay  # noqa: E402
+from cartesio_cli.replay import replay  # noqa: E402
 from cartesio_cli.session import Session  # noqa: E402
 
 

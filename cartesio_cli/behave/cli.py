@@ -13,13 +13,12 @@ from rich.console import Console
 from rich.table import Table
 
 from cartesio_cli.cli_options import (
-    BACKENDS,
+    BehaviourBackendOpt,
     NoRecordOpt,
     OptionalRateOpt,
     RecordOpt,
     VideoOpt,
     behaviour_path,
-    choice,
     exclusive,
 )
 from cartesio_cli.errors import CartesioError
@@ -40,14 +39,7 @@ def behave(
             parser=behaviour_path,
         ),
     ],
-    backend: Annotated[
-        str,
-        typer.Option(
-            "--backend",
-            help="kinematic or mujoco (in-process runs; behaviours are meant for physics).",
-            parser=choice(*BACKENDS),
-        ),
-    ] = "mujoco",
+    backend: BehaviourBackendOpt = "mujoco",
     connect: Annotated[
         bool,
         typer.Option("--connect", help="Drive a running `cartesio run --ros` server instead."),

@@ -21,6 +21,7 @@ import numpy as np
 
 from cartesio_cli.errors import unknown_name_error
 from cartesio_cli.faults import FaultLog
+from cartesio_cli.interface.clock import reached
 from cartesio_cli.interface.handles import TaskHandle, make_handle
 from cartesio_cli.interface.planning import InlinePlanner, Planner
 from cartesio_cli.robot.model import RobotModel
@@ -135,7 +136,7 @@ class CartesianInterface(ABC):
         if self.driver is not None:
             end = self.time + timeout
             while not condition():
-                if self.time >= end - 1e-12:
+                if reached(self.time, end):
                     return False
                 self.driver()
             return True

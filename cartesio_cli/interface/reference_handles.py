@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
+from cartesio_cli.interface.clock import TIME_EPSILON, reached
 from cartesio_cli.interface.motion import Filtering, Following, Holding, Motion, Planning, Streaming
 from cartesio_cli.interface.planning import plan_waypoints, planning_delay, waypoint_times
 from cartesio_cli.interface.task_handle import (
@@ -33,9 +34,6 @@ from cartesio_cli.interface.task_handle import (
 from cartesio_cli.interface.trajectory import MotionLimits, OnlinePoseFilter, WaypointTrajectory
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.references import BaseLinkMovable, PointReferenced, PoseReferenced
-
-# Control times closer than this (s) are the same instant: ticks are sums of dt, which round.
-TIME_EPSILON = 1e-12
 
 
 class ReferenceHandle(TaskHandle):
@@ -142,7 +140,7 @@ class ReferenceHandle(TaskHandle):
         the motion starts that much later (a fault: the machine planned slower than
         :func:`planning_delay` assumes).
         """
-        if time + TIME_EPSILON < pending.start or not pending.plan.done():
+        if not reached(time, pending.start) or not pending.plan.done():
             return False
         try:
             trajectory = pending.plan.result()

@@ -23,6 +23,7 @@ import pinocchio as pin
 from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.base import CartesianInterface
+from cartesio_cli.interface.clock import reached
 from cartesio_cli.interface.handles import PosturalHandle, ReferenceHandle, TaskHandle
 
 _KEYS = ("position", "position_offset", "rpy", "quaternion", "time", "at", "joints")
@@ -97,7 +98,7 @@ class TargetSchedule:
     def update(self, time: float) -> None:
         """Send the targets due at ``time``."""
         for target in self.targets:
-            if not target.started and time + 1e-12 >= target.at:
+            if not target.started and reached(time, target.at):
                 target.started = True
                 self._start(target)
 

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 
 
@@ -119,8 +120,5 @@ def absolute_pose(
     if rpy is not None:
         rotation = pin.rpy.rpyToMatrix(np.asarray(rpy, dtype=float).reshape(3))
     if quat is not None:
-        q = np.asarray(quat, dtype=float).reshape(4)
-        if abs(np.linalg.norm(q) - 1.0) > 1e-3:
-            raise CartesioError(f"quaternion {q.tolist()} is not unit", task=task)
-        rotation = pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix()
+        rotation = rules.rotation_of(rules.quaternion(quat, "quaternion", task=task))
     return pin.SE3(rotation, position)

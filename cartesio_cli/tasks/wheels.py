@@ -86,7 +86,7 @@ def _unit_normal(value: Any, key: str) -> tuple[float, float, float]:
 
 
 def _positive(value: Any, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+    if not rules.is_real(value) or not value > 0:
         raise CartesioError(f"expected a positive number, got {quote(value)}")
     if not math.isfinite(value):
         raise CartesioError(f"expected a finite number, got {quote(value)}")
@@ -94,7 +94,7 @@ def _positive(value: Any, key: str) -> float:
 
 
 def _non_negative(value: Any, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+    if not rules.is_real(value) or not value >= 0:
         raise CartesioError(f"expected a number >= 0, got {quote(value)}")
     if not math.isfinite(value):
         raise CartesioError(f"expected a finite number, got {quote(value)}")

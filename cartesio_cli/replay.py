@@ -5,6 +5,9 @@ backend, controller), the stack's own ``targets:`` run by themselves, and every 
 command is queued right before the tick that applied it. The kinematic backend reproduces
 the recording exactly (bit for bit on the same machine); MuJoCo is deterministic too, so
 the same build reproduces it, and other builds stay within ~1e-6 (see docs/recording.md).
+
+It sits above the session (it builds the one it re-runs), next to :mod:`cartesio_cli.parts`;
+the bag reading and writing it uses are in :mod:`cartesio_cli.record`.
 """
 
 from __future__ import annotations

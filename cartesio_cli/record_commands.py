@@ -218,7 +218,7 @@ def replay(
     import shutil
 
     from cartesio_cli.record.diff import diff_bags
-    from cartesio_cli.record.replay import replay as run_replay
+    from cartesio_cli.replay import replay as run_replay
 
     target = out or bag.with_name(bag.name + "-replay")
     if target.exists():
