@@ -11,7 +11,6 @@ from rich.console import Console
 from rich.table import Table
 from rich.tree import Tree
 
-from cartesio_cli.backends.base import simulation_of
 from cartesio_cli.behave.cli import behave
 from cartesio_cli.cli_options import (
     DEFAULT_WEB_HOST,
@@ -275,6 +274,8 @@ def run(
         with console.status(f"running {duration:g} s on the {backend} backend..."):
             stats = session.run(duration)
     _summary(session, stats, duration, rate)
+    from cartesio_cli.backends.base import simulation_of
+
     if simulation_of(session.backend) is not None:
         _simulation_summary(session)
     for line in session.summaries():

@@ -68,8 +68,8 @@ class Video:
     def attach(self, session: Session) -> None:
         from cartesio_cli.backends.render import VideoWriter
 
-        sim = session.simulation()
         renderer = self._renderer = _renderer(session, self.size)
+        sim = session.simulation()
         writer = self._writer = VideoWriter(self.path, fps=self.fps)
 
         def frame(_loop: object) -> None:
@@ -94,16 +94,17 @@ class Snapshot:
     def __init__(self, path: Path, size: tuple[int, int] = DEFAULT_SIZE) -> None:
         self.path, self.size = path, size
         self._session: Session | None = None
+        self._renderer: Any = None
 
     def attach(self, session: Session) -> None:
-        session.simulation()  # refused now, not at the end, without a simulator
+        self._renderer = _renderer(session, self.size)  # refused now, not at the end
         self._session = session
 
     def close(self) -> None:
-        session, self._session = self._session, None
-        if session is None:
+        session, renderer = self._session, self._renderer
+        self._session = self._renderer = None
+        if session is None or renderer is None:
             return
-        renderer = _renderer(session, self.size)
         try:
             renderer.snapshot(session.simulation().data, self.path)
         finally:

@@ -109,9 +109,16 @@ class Session:
         self._closers.append(closer)
 
     def close(self) -> None:
-        """Finish videos and close viewers (safe to call twice)."""
+        """Close every part, last attached first (safe to call twice). A closer that fails
+        does not keep the others from closing: the first failure is raised after them all."""
+        failure: BaseException | None = None
         while self._closers:
-            self._closers.pop()()
+            try:
+                self._closers.pop()()
+            except Exception as exc:  # every closer must run
+                failure = failure or exc
+        if failure is not None:
+            raise failure
 
     def attach(self, part: P) -> P:
         """Start an optional part (video, pacing, recording...: :mod:`cartesio_cli.parts`);

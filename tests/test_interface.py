@@ -276,3 +276,64 @@ def test_quaternion_helper_rejects_non_unit_quaternions() -> None:
         pose_from_quaternion([0, 0, 1], [0, 0, 0, 2], task="Hand")
     with pytest.raises(CartesioError, match="not unit"):
         pose_from_quaternion([0, 0, 1], [0, 0, 0, 0], task="Hand")
+
+
+@pytest.mark.parametrize("command", ["pose", "waypoint"])
+def test_a_new_reference_during_waypoints_starts_where_the_reference_is(command: str) -> None:
+    """Mid-trajectory, a new target continues from the moving reference: no jump back."""
+    session, hand = panda()
+    start = hand.get_pose_reference()[0]
+    hand.set_waypoints([(1.0, moved(start, [0.0, 0.0, -0.10]))])
+    record(session, hand, 500)  # halfway
+    before = hand.get_pose_reference()[0].translation.copy()
+    assert np.linalg.norm(before - start.translation) > 0.03
+    here = hand.get_pose_reference()[0]
+    if command == "pose":
+        hand.set_pose_reference(here)
+    else:
+        hand.set_waypoints([(0.5, here)])
+    log = record(session, hand, 2)
+    # one tick at the trajectory's speed is well under a millimetre; going back was 5 cm
+    assert np.linalg.norm(log["p_ref"][0] - before) < 1e-3
+    session.close()
+
+
+def test_lower_velocity_limits_apply_to_a_twist_being_streamed() -> None:
+    session, hand = panda()
+    hand.set_control_mode("velocity")
+    twist = [0.0, 0.0, -0.5, 0.0, 0.0, 0.0]
+    for _ in range(50):
+        hand.set_velocity_reference(twist)
+        session.loop.tick()
+    hand.set_velocity_limits(0.1, 1.0)
+    for _ in range(300):
+        hand.set_velocity_reference(twist)
+        session.loop.tick()
+    speed = float(np.linalg.norm(hand.get_pose_reference()[1][:3]))
+    assert speed == pytest.approx(0.1, abs=1e-9)
+    session.close()
+
+
+def test_a_part_that_fails_to_close_does_not_keep_the_others_open() -> None:
+    session, _ = panda()
+    closed: list[str] = []
+
+    class Part:
+        def __init__(self, name: str, fails: bool = False) -> None:
+            self.name, self.fails = name, fails
+
+        def attach(self, session: Session) -> None: ...
+
+        def close(self) -> None:
+            closed.append(self.name)
+            if self.fails:
+                raise OSError(f"{self.name} cannot write")
+
+        def summary(self) -> str | None:
+            return None
+
+    session.attach(Part("video"))
+    session.attach(Part("snapshot", fails=True))
+    with pytest.raises(OSError, match="snapshot cannot write"):
+        session.close()
+    assert closed == ["snapshot", "video"]

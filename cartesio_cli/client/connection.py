@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -203,13 +203,17 @@ def link_options(command: Callable[..., Any]) -> Callable[..., Any]:
     """Give a command the options choosing its controller (the stack, ``--connect``,
     ``--domain-id``, ``--rate``, ``--backend``, ``--play-targets`` and the robot options),
     defined once; it receives them as one ``link: LinkOptions`` parameter."""
+    types = {
+        "stack": cli_options.LocalStackArg,
+        "connect": cli_options.ConnectOpt,
+        "domain_id": cli_options.DomainOpt,
+        "rate": cli_options.RateOpt,
+        "backend": cli_options.BackendOpt,
+        "play_targets": cli_options.PlayTargetsOpt,
+    }
+    defaults = {f.name: f.default for f in fields(LinkOptions)}
     options = (
-        ("stack", cli_options.LocalStackArg, None),
-        ("connect", cli_options.ConnectOpt, False),
-        ("domain_id", cli_options.DomainOpt, None),
-        ("rate", cli_options.RateOpt, 1000.0),
-        ("backend", cli_options.BackendOpt, "kinematic"),
-        ("play_targets", cli_options.PlayTargetsOpt, False),
+        *((name, hint, defaults[name]) for name, hint in types.items()),
         *cli_options.ROBOT_OPTIONS,
     )
     group = cli_options.option_group(options, "link", _link_options, LinkOptions=LinkOptions)

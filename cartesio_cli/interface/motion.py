@@ -1,8 +1,9 @@
 """What a moving reference is doing: one value per handle, replaced whole on every change.
 
 A :class:`~cartesio_cli.interface.reference_handles.ReferenceHandle` is in exactly one of
-these states; every command builds the next one, and :meth:`ReferenceHandle._stop` is the one
-way back to :class:`Holding`. The task is ``online`` when holding, ``reaching`` otherwise.
+these states; a command starts the next one through ``ReferenceHandle._begin`` (which cancels
+a pending plan), and the per-tick update moves on when a motion ends. The task is ``online``
+when holding, ``reaching`` otherwise.
 """
 
 from __future__ import annotations

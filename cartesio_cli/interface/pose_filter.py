@@ -71,6 +71,9 @@ class OnlinePoseFilter:
         self._acceleration: Vector = np.zeros(_DOFS)
         self._target: pin.SE3 | None = None
         self._settled = True
+        # The twist last asked of the velocity interface, as given (None: not in velocity
+        # control, or limits changed since): asked again every tick, it costs one comparison.
+        self._velocity_request: Vector | None = None
         self.set_limits(limits)
         self.reset(initial)
 
@@ -88,6 +91,7 @@ class OnlinePoseFilter:
         """Use new limits from the next :meth:`step` on (the current motion is replanned)."""
         limits.validate()
         self._limits = replace(limits)
+        self._velocity_request = None  # a twist asked again is clipped to the new limits
         self._input.max_velocity = _per_dof(limits.max_linear_velocity, limits.max_angular_velocity)
         self._input.max_acceleration = _per_dof(
             limits.max_linear_acceleration, limits.max_angular_acceleration
@@ -122,13 +126,16 @@ class OnlinePoseFilter:
         The reference then keeps that twist until the next target; calling this again with
         the same twist (e.g. every period) does not replan.
         """
-        limits = np.array(self._input.max_velocity)
-        target = np.clip(np.asarray(twist, dtype=float).reshape(_DOFS), -limits, limits)
-        velocity_control = self._input.control_interface == ruckig.ControlInterface.Velocity
-        if velocity_control and np.array_equal(target, self._input.target_velocity):
+        request = np.asarray(twist, dtype=float).reshape(_DOFS)
+        if self._velocity_request is not None and np.array_equal(request, self._velocity_request):
             return
-        self._target = None
-        self._start_move(ruckig.ControlInterface.Velocity, target.tolist())
+        limits = np.array(self._input.max_velocity)
+        target = np.clip(request, -limits, limits)
+        velocity_control = self._input.control_interface == ruckig.ControlInterface.Velocity
+        if not (velocity_control and np.array_equal(target, self._input.target_velocity)):
+            self._target = None
+            self._start_move(ruckig.ControlInterface.Velocity, target.tolist())
+        self._velocity_request = request.copy()
 
     def brake(self) -> None:
         """Decelerate to rest as fast as the acceleration and jerk limits allow, then hold.
@@ -171,6 +178,7 @@ class OnlinePoseFilter:
     def _start_move(self, interface: ruckig.ControlInterface, velocity: list[float]) -> None:
         """Plan a new move from now: to the target pose or (velocity interface) ``velocity``."""
         self._input.control_interface = interface
+        self._velocity_request = None
         self._input.synchronization = ruckig.Synchronization.Phase
         self._input.target_velocity = velocity
         self._input.target_acceleration = _ZERO6

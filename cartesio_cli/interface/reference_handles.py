@@ -12,14 +12,14 @@ import functools
 from collections.abc import Sequence
 from concurrent.futures import CancelledError, Future
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
 
 from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
-from cartesio_cli.interface.clock import TIME_EPSILON, reached
+from cartesio_cli.interface.clock import reached
 from cartesio_cli.interface.motion import Filtering, Following, Holding, Motion, Planning, Streaming
 from cartesio_cli.interface.planning import plan_waypoints, planning_delay, waypoint_times
 from cartesio_cli.interface.task_handle import (
@@ -51,6 +51,14 @@ class ReferenceHandle(TaskHandle):
         self.velocity_ttl = DEFAULT_VELOCITY_TTL
         self._filter = OnlinePoseFilter(ci.dt, self.limits, self._read_reference())
         self.motion: Motion = Holding()
+
+    def _hand_over(self) -> None:
+        """A trajectory being followed gives the filter its reference now (pose and twist): the
+        next motion starts from where the reference is, not from where the trajectory began."""
+        motion = self.motion
+        if isinstance(motion, Following):
+            pose, twist = motion.trajectory.sample(self._ci.time - motion.delay)
+            self._filter.reset(pose, twist)
 
     def _begin(self, motion: Motion) -> None:
         """The one way the motion changes: a pending plan is cancelled, ``motion`` replaces
@@ -89,6 +97,7 @@ class ReferenceHandle(TaskHandle):
         target = getattr(self.motion, "target", None)  # holding or filtering towards it
         if target is not None and np.array_equal(pose.homogeneous, target.homogeneous):
             return  # the same target again (a streaming client): nothing to re-plan
+        self._hand_over()
         self._begin(Filtering(pose))
         self._filter.set_target(pose)
 
@@ -110,6 +119,7 @@ class ReferenceHandle(TaskHandle):
         self._require_mode(ControlMode.POSITION, "waypoints")
         count = len(rules.sequence(waypoints, "waypoints", 1, rules.MAX_ITEMS, task=self.name))
         waypoint_times(waypoints, self.name)  # malformed lists are refused at once
+        self._hand_over()
         start = self._filter.pose()
         now = self._ci.time
         robot = self._ci.robot
@@ -176,10 +186,7 @@ class ReferenceHandle(TaskHandle):
 
     def abort(self) -> None:
         """Stop any motion: brake to rest within the acceleration and jerk limits, then hold."""
-        motion = self.motion
-        if isinstance(motion, Following):  # hand the moving reference over to the filter
-            pose, twist = motion.trajectory.sample(self._ci.time - motion.delay)
-            self._filter.reset(pose, twist)
+        self._hand_over()
         self._begin(Filtering(None))
         self._filter.brake()
 
@@ -298,8 +305,8 @@ class ReferenceHandle(TaskHandle):
             return
         streaming = motion if isinstance(motion, Streaming) else None
         if self.mode == ControlMode.VELOCITY:  # the filter ignores an unchanged twist
-            alive = streaming and time - streaming.since <= self.velocity_ttl + TIME_EPSILON
-            twist = self._twist_in_base(streaming) if streaming and alive else np.zeros(6)
+            alive = streaming is not None and reached(streaming.since + self.velocity_ttl, time)
+            twist = self._twist_in_base(streaming) if alive and streaming else np.zeros(6)
             self._filter.set_target_velocity(twist)
         pose = self._filter.step()
         self._write_reference(pose, self._filter.velocity())
@@ -363,9 +370,7 @@ class CartesianHandle(LinkPoseHandle):
         The current reference is re-expressed in the new base; references sent after the
         switch are in the new base.
         """
-        task = self.ctask
-        if not isinstance(task, BaseLinkMovable):
-            raise self._error(f"a {self.kind} task cannot change base link")
+        task = cast(BaseLinkMovable, self.ctask)  # make_handle checked it for pose types
         rules.name(base_link, "base link", task=self.name)
         if not self._ci.robot.has_frame(base_link):
             raise self._error(

@@ -75,7 +75,6 @@ class TaskHandle:
         self.task = task
         self.name = task.name
         self.kind = task.spec.type  # the stack's type name
-        self.reference_kind = task.spec.task_type.reference
 
     def _error(self, message: str, **kw: Any) -> CartesioError:
         return CartesioError(message, task=self.name, **kw)

@@ -336,49 +336,57 @@ def attach_recorder(
     stack_text: str | None = None,
     **options: Any,
 ) -> Recorder:
-    """Record a :class:`~cartesio_cli.session.Session` run to the rosbag2 folder ``path``.
+    """Record a :class:`~cartesio_cli.session.Session` run to the rosbag2 folder ``path``
+    (the session part :class:`BagRecording`, attached).
 
     Offline (``runner`` None): the recorder becomes a session observer and the bag is closed
     when the session closes (end of :meth:`Session.run`). With a
     :class:`~cartesio_cli.runtime.runner.RealtimeRunner` (not started yet) it records every
-    published snapshot on the loop thread, dropping rather than blocking; call
-    :meth:`Recorder.close` after :meth:`RealtimeRunner.stop`. Commands are recorded in both
-    cases. ``options`` go to :class:`Recorder` (``storage``, ``flush_interval``, ...).
+    published snapshot on the loop thread, dropping rather than blocking; the bag closes with
+    the session (or call :meth:`Recorder.close` after :meth:`RealtimeRunner.stop`). Commands
+    are recorded in both cases. ``options`` go to :class:`Recorder` (``storage``,
+    ``flush_interval``, ...).
     """
-    from cartesio_cli.record.metadata import collect_metadata
-
-    loop = session.loop
-    options.setdefault("realtime", runner is not None)
-    recorder = Recorder(path, collect_metadata(session, stack_text), **options)
-    sim = simulation_of(session.backend)
-    frames: tuple[str, ...] = ()
-    if runner is not None:
-        if runner.running:
-            raise CartesioError("attach the recorder before starting the runner")
-        frames = runner.frames
-    recorder.start(loop, frames, sim, record_first=runner is None)
-    loop.command_listeners.append(recorder.on_command)
-    if runner is not None:
-        runner.add_sink(recorder.record_snapshot)  # on the loop thread: a shared-memory copy
-    else:
-        session.observers.append(recorder.observe)
-    session.add_closer(recorder.close)
-    return recorder
+    part = session.attach(BagRecording(path, runner=runner, stack_text=stack_text, **options))
+    assert part.recorder is not None
+    return part.recorder
 
 
 class BagRecording:
     """A session part (:mod:`cartesio_cli.parts`): the run recorded to the rosbag2 folder
-    ``path`` by :func:`attach_recorder` (``runner``: a real-time runner, not started yet)."""
+    ``path`` (``runner``: a real-time runner, not started yet; see :func:`attach_recorder`)."""
 
-    def __init__(self, path: Path, *, runner: Any = None, **options: Any) -> None:
-        self.path, self.runner, self.options = path, runner, options
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        runner: Any = None,
+        stack_text: str | None = None,
+        **options: Any,
+    ) -> None:
+        self.path, self.runner, self.stack_text, self.options = path, runner, stack_text, options
         self.recorder: Recorder | None = None
 
     def attach(self, session: Any) -> None:
-        self.recorder = attach_recorder(session, self.path, runner=self.runner, **self.options)
+        from cartesio_cli.record.metadata import collect_metadata
+
+        runner, loop = self.runner, session.loop
+        if runner is not None and runner.running:
+            raise CartesioError("attach the recorder before starting the runner")
+        options = {"realtime": runner is not None, **self.options}
+        recorder = Recorder(self.path, collect_metadata(session, self.stack_text), **options)
+        frames: tuple[str, ...] = runner.frames if runner is not None else ()
+        recorder.start(loop, frames, simulation_of(session.backend), record_first=runner is None)
+        loop.command_listeners.append(recorder.on_command)
+        if runner is not None:
+            runner.add_sink(recorder.record_snapshot)  # on the loop thread: a shared-memory copy
+        else:
+            session.observers.append(recorder.observe)
+        self.recorder = recorder
 
     def close(self) -> None:
-        pass  # attach_recorder closes the bag with the session
+        if self.recorder is not None:
+            self.recorder.close()
 
     def summary(self) -> str | None:
         return f"recording: {self.path}  (cartesio info {self.path})"

@@ -64,12 +64,6 @@ def package_dirs(name: str, near: Path | None = None) -> list[Path]:
     return found
 
 
-def find_package(name: str, near: Path | None = None) -> Path | None:
-    """The first folder of package ``name`` (see :func:`package_dirs`), or ``None``."""
-    dirs = package_dirs(name, near)
-    return dirs[0] if dirs else None
-
-
 def resolve_uri(uri: str | Path, relative_to: Path | None = None) -> Path:
     """Turn ``package://pkg/file``, ``file:///abs`` or a (relative) path into an existing path.
 
