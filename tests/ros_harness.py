@@ -159,6 +159,13 @@ def call_service(
         client.ros.node.destroy_client(service)
 
 
+def matched(publisher: Any, timeout: float = 10.0) -> Any:
+    """``publisher`` once discovery matched a subscription (a message published before that
+    is lost: DDS does not keep it for late joiners)."""
+    assert wait_for(lambda: publisher.get_subscription_count() > 0, timeout), "no subscriber"
+    return publisher
+
+
 def wait_for(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -25,13 +25,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
-from conftest import ROOT
+from conftest import ROOT, robot
 from ros_harness import (  # first: it skips this module where ROS 2 is missing
     PANDA_STACK,
     Topic,
     call_service,
     connected,
     home,
+    matched,
     pose_stamped,
     server_process,
     use_ros_env,
@@ -204,16 +205,43 @@ def call_json(client: RosClient, method: str, task: str | None = None, **args: A
     return command(client, json.dumps({"method": method, "task": task, "args": args}))
 
 
+def _home_posture() -> dict[str, float]:
+    """The Panda's home joint positions, by name."""
+    panda = robot("panda")
+    return dict(zip(panda.joint_names, panda.q_home.tolist(), strict=True))
+
+
 def _moves(client: RosClient) -> None:
-    """A valid reference still moves the task (to 2 cm away, and back)."""
+    """A valid reference still moves the task (2 cm away, and back).
+
+    From where the attack left the arm first: valid inputs may have stretched it against a
+    joint limit, where a Cartesian target can be a local minimum of the IK. The posture
+    alone brings it home (the hand task off), then the hand holds there and moves.
+    """
     hand = home(client)
+    hand.set_active(False)
+    posture = _home_posture()
+    client.get_task("Postural").set_reference_posture(posture)
+    names = list(posture)
+    target = np.array(list(posture.values()))
+
+    def joints() -> np.ndarray:
+        state = client.get_state()
+        return np.array([state.q[state.joint_names.index(n)] for n in names])
+
+    assert wait_for(lambda: np.abs(joints() - target).max() < 0.01, 10.0), joints()
+    hand.set_active(True)  # holds where it is
     start = hand.get_current_pose()
     goal = pin.SE3(start.rotation, start.translation + np.array([0.0, 0.02, -0.02]))
     hand.set_pose_reference(goal)
     assert hand.wait_reach(10.0)
-    assert np.linalg.norm(hand.get_current_pose().translation - goal.translation) < 2e-3
+    assert wait_for(lambda: _distance(hand, goal) < 2e-3, 5.0), _distance(hand, goal)
     hand.set_pose_reference(start)
     assert hand.wait_reach(10.0)
+
+
+def _distance(hand: Any, target: pin.SE3) -> float:
+    return float(np.linalg.norm(hand.get_current_pose().translation - target.translation))
 
 
 # ---------------------------------------------------------------------- the known killers
@@ -224,8 +252,8 @@ def test_every_input_that_once_stopped_the_server_is_refused(
     hand = home(client)
     here = hand.get_current_pose()
     node = client.ros.node
-    reference = node.create_publisher(PoseStamped, "/cartesian/Hand/reference", 10)
-    com = node.create_publisher(PointStamped, "/cartesian/Com/reference", 10)
+    reference = matched(node.create_publisher(PoseStamped, "/cartesian/Hand/reference", 10))
+    com = matched(node.create_publisher(PointStamped, "/cartesian/Com/reference", 10))
     for x in (1e4, 1e300, -1.7e308):  # a mm/m mix-up, and worse
         msg = pose_stamped(here)
         msg.pose.position.x = x

@@ -28,6 +28,7 @@ from ros_harness import (  # first: it skips this module where ROS 2 is missing
     call_service,
     connected,
     home,
+    matched,
     pose_stamped,
     ros_env,
     server_process,
@@ -148,7 +149,9 @@ def test_a_reference_topic_moves_the_task(client: RosClient) -> None:
     solution = Topic(client, JointState, "/cartesian/solution", 1000)
     start = hand.get_current_pose()
     goal = pin.SE3(start.rotation, start.translation + np.array([0.04, -0.03, -0.05]))
-    publisher = client.ros.node.create_publisher(PoseStamped, "/cartesian/Hand/reference", 10)
+    publisher = matched(
+        client.ros.node.create_publisher(PoseStamped, "/cartesian/Hand/reference", 10)
+    )
     publisher.publish(pose_stamped(goal))
     assert wait_for(lambda: client.get_task("Hand").get_task_state() == "reaching", 5.0)
     assert hand.wait_reach(10.0)
@@ -318,7 +321,9 @@ def test_malformed_input_is_rejected_and_the_server_keeps_running(client: RosCli
     hand = home(client)
     errors = Topic(client, String, "/cartesian/errors")
     before = hand.get_pose_reference()[0]
-    reference = client.ros.node.create_publisher(PoseStamped, "/cartesian/Hand/reference", 10)
+    reference = matched(
+        client.ros.node.create_publisher(PoseStamped, "/cartesian/Hand/reference", 10)
+    )
     nan = pose_stamped(before)
     nan.pose.position.x = float("nan")
     zero = pose_stamped(before)
@@ -329,7 +334,9 @@ def test_malformed_input_is_rejected_and_the_server_keeps_running(client: RosCli
     for msg in (nan, zero, other_frame):
         reference.publish(msg)
         time.sleep(0.05)
-    posture = client.ros.node.create_publisher(JointState, "/cartesian/Postural/reference", 10)
+    posture = matched(
+        client.ros.node.create_publisher(JointState, "/cartesian/Postural/reference", 10)
+    )
     posture.publish(JointState(name=["panda_joint42"], position=[0.1]))
     posture.publish(JointState(name=["panda_joint1", "panda_joint2"], position=[0.1]))
     texts = lambda: " | ".join(m.data for m in errors.wait(1, 5.0))  # noqa: E731
