@@ -338,25 +338,19 @@ ViewerOpt = Annotated[
 RosOpt = Annotated[
     bool, typer.Option("--ros", help="Serve the ROS 2 API under /cartesian (real time).")
 ]
-BackendOpt = Annotated[
-    str,
-    typer.Option("--backend", help="kinematic or mujoco.", parser=choice(*BACKENDS)),
-]
+
+
+def backend_option(help: str) -> Any:
+    """The ``--backend`` option (``kinematic`` or ``mujoco``), with a command's own help."""
+    return typer.Option("--backend", help=help, parser=choice(*BACKENDS))
+
+
+BackendOpt = Annotated[str, backend_option("kinematic or mujoco.")]
 BehaviourBackendOpt = Annotated[
-    str,
-    typer.Option(
-        "--backend",
-        help="kinematic or mujoco (in-process runs; behaviours are meant for physics).",
-        parser=choice(*BACKENDS),
-    ),
+    str, backend_option("kinematic or mujoco (in-process runs; behaviours are meant for physics).")
 ]
 OptionalBackendOpt = Annotated[
-    str | None,
-    typer.Option(
-        "--backend",
-        help="Override the recorded backend (kinematic, mujoco).",
-        parser=choice(*BACKENDS),
-    ),
+    str | None, backend_option("Override the recorded backend (kinematic, mujoco).")
 ]
 DomainOpt = Annotated[
     int | None,
