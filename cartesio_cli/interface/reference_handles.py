@@ -61,8 +61,9 @@ class ReferenceHandle(TaskHandle):
             self._filter.reset(pose, twist)
 
     def _begin(self, motion: Motion) -> None:
-        """The one way the motion changes: a pending plan is cancelled, ``motion`` replaces
-        what the reference was doing (``Holding()`` stops it)."""
+        """How a command changes the motion: a pending plan is cancelled, ``motion`` replaces
+        what the reference was doing (``Holding()`` stops it). The per-tick :meth:`update`
+        moves on by itself when a motion ends (a plan taken, a trajectory or a move done)."""
         if isinstance(self.motion, Planning):
             self.motion.plan.cancel()
         self.motion = motion
