@@ -1,23 +1,25 @@
-"""ROS 2 end-to-end latency and loop jitter of a cartesio server (two or three processes).
+"""ROS 2 end-to-end latency and loop jitter of a cartesio server (three or four processes).
 
     .venv/bin/python bench/bench_ros.py [--samples 150] [--flood-rate 5000] [--json out.json]
 
 For each scenario a fresh server (``python -m cartesio_cli.ros.server``, Panda, 1 kHz loop,
-``solution`` every tick) runs in its own process, and this process probes it:
+``solution`` every tick) runs: its control loop in a control process of its own, the ROS 2
+bridge in another (``--threaded`` runs the old single-process server for comparison). This
+process probes it:
 
 * **latency** — with the arm at rest, publish a 1 mm step on ``/cartesian/Hand/reference``
   and find the first ``/cartesian/solution`` whose joint velocities moved. *End to end* is that
-  solution's header stamp (taken by the server when it publishes) minus the probe's publish
+  solution's header stamp (taken by the bridge when it publishes) minus the probe's publish
   time (one host, one clock); *round trip* adds the way back (the probe's receive time).
   The arm is brought back to rest before the next step (alternating up and down).
-* **jitter** — the server's own timing over the scenario (its heartbeat: period deviation
-  RMS and p99, compute time p50/p99, overruns).
+* **jitter** — the control loop's own timing over the scenario (period deviation RMS and p99,
+  compute time p50/p99, overruns), printed by the control process when it stops.
 
-Scenarios: ``quiet`` (the probe only) and ``flood`` (a third process publishing, at
+Scenarios: ``quiet`` (the probe only), ``flood`` (one more process publishing, at
 ``--flood-rate``, the unchanged reference of a second Cartesian task — ``Elbow``, like a
 teleoperation stream — or with ``--flood posture`` the Postural posture; the arm stays at
-rest either way); and, as
-the machine's baseline, the same loop for 10 s in a process without ROS.
+rest either way) and ``record`` (the flood, with the control process recording the run to a
+bag); and, as the machine's baseline, the control process alone for 10 s (no client at all).
 Every process: discovery on this host only, a private domain id, logs in a temp folder.
 """
 
@@ -99,33 +101,30 @@ def flood(rate: float, duration: float, kind: str) -> None:
 
 
 # ---------------------------------------------------------------------- baseline process
-def bare(duration: float) -> None:
-    """The same loop without ROS (a RealtimeRunner alone): the machine's own jitter."""
-    from cartesio_cli.runtime.runner import RealtimeRunner
-    from cartesio_cli.session import Session
-    from cartesio_cli.stack import problem_from_dict
+def bare(duration: float, folder: Path) -> dict[str, Any]:
+    """The control process alone (no client, no ROS): the machine's own jitter."""
+    stack = folder / "bench_ros.yaml"
+    stack.write_text(yaml.safe_dump(STACK))
+    command = [sys.executable, "-m", "cartesio_cli.control_process", str(stack)]
+    command += ["--name", f"bench-bare-{os.getpid()}", "--duration", f"{duration:g}"]
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    lines = [line for line in done.stdout.splitlines() if line.startswith("timing: ")]
+    if not lines:
+        raise RuntimeError(f"the control process failed: {done.stderr[-2000:]}")
+    return _loop_figures(json.loads(lines[-1][len("timing: ") :]))
 
-    session = Session.build(problem_from_dict(STACK))
-    runner = RealtimeRunner(session.loop)
-    runner.start()
-    time.sleep(duration)
-    runner.stop()
-    t = runner.timing.summary()
-    print(
-        json.dumps(
-            {
-                "rate_hz": 1000.0,
-                "period_mean_ms": round(t.period_mean * 1e3, 4),
-                "jitter_rms_ms": round(t.jitter_rms * 1e3, 4),
-                "jitter_p99_ms": round(t.jitter_p99 * 1e3, 4),
-                "compute_p50_ms": round(t.compute_p50 * 1e3, 4),
-                "compute_p99_ms": round(t.compute_p99 * 1e3, 4),
-                "overruns": int(t.overruns),
-                "ticks": int(t.ticks),
-            }
-        ),
-        flush=True,
-    )
+
+def _loop_figures(t: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "period_mean_ms": round(t["period_mean"] * 1e3, 4),
+        "jitter_rms_ms": round(t["jitter_rms"] * 1e3, 4),
+        "jitter_p99_ms": round(t["jitter_p99"] * 1e3, 4),
+        "compute_p50_ms": round(t["compute_p50"] * 1e3, 4),
+        "compute_p99_ms": round(t["compute_p99"] * 1e3, 4),
+        "overruns": int(t["overruns"]),
+        "ticks": int(t["ticks"]),
+        "overruns_percent": round(100.0 * t["overruns"] / max(1, t["ticks"]), 3),
+    }
 
 
 # ---------------------------------------------------------------------- probe
@@ -263,9 +262,11 @@ def _percentiles(values: list[float]) -> dict[str, float]:
 
 
 # ---------------------------------------------------------------------- scenarios
-def _start_server(stack: Path, env: dict[str, str], duration: float) -> subprocess.Popen[str]:
+def _start_server(
+    stack: Path, env: dict[str, str], duration: float, options: list[str]
+) -> subprocess.Popen[str]:
     command = [sys.executable, "-m", "cartesio_cli.ros.server", str(stack), "--rate", "1000"]
-    command += ["--duration", f"{duration:g}"]
+    command += ["--duration", f"{duration:g}", *options]
     return subprocess.Popen(
         command, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
@@ -283,10 +284,15 @@ def _stop(process: subprocess.Popen[str]) -> str:
 
 
 def scenario(
-    name: str, samples: int, flood_rate: float, folder: Path, kind: str = "pose"
+    name: str,
+    samples: int,
+    flood_rate: float,
+    folder: Path,
+    kind: str = "pose",
+    options: list[str] | None = None,
 ) -> dict[str, Any]:
-    """One fresh server, the probe, and optionally the flood."""
-    domain = 1 + (os.getpid() + (7 if name == "flood" else 0)) % 100
+    """One fresh server (with ``options``), the probe, and optionally the flood."""
+    domain = 1 + (os.getpid() + 7 * len(name)) % 100
     env = dict(os.environ)
     env.update(
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -297,7 +303,7 @@ def scenario(
     stack = folder / "bench_ros.yaml"
     stack.write_text(yaml.safe_dump(STACK))
     budget = 30.0 + samples * 0.5
-    server = _start_server(stack, env, budget + 60.0)
+    server = _start_server(stack, env, budget + 60.0, options or [])
     flooder: subprocess.Popen[str] | None = None
     probe: Probe | None = None
     try:
@@ -347,13 +353,7 @@ def scenario(
         output = _stop(server)
     timing = [line for line in output.splitlines() if line.startswith("timing: ")]
     if timing:
-        summary = json.loads(timing[-1][len("timing: ") :])
-        result["server_total"] = {
-            "ticks": summary["ticks"],
-            "jitter_rms_ms": round(summary["jitter_rms"] * 1e3, 4),
-            "jitter_p99_ms": round(summary["jitter_p99"] * 1e3, 4),
-            "overruns": summary["overruns"],
-        }
+        result["loop_total"] = _loop_figures(json.loads(timing[-1][len("timing: ") :]))
     return result
 
 
@@ -367,11 +367,10 @@ def main() -> None:
         "--flood", choices=("pose", "posture"), default="pose", help="what the flood publishes"
     )
     parser.add_argument("--flood-only", nargs=3, help=argparse.SUPPRESS)
-    parser.add_argument("--bare-only", type=float, help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--threaded", action="store_true", help="also run the single-process server (reference)"
+    )
     args = parser.parse_args()
-    if args.bare_only:
-        bare(args.bare_only)
-        return
     if args.flood_only:
         signal.signal(signal.SIGINT, lambda *_: STOP.set())
         flood(float(args.flood_only[0]), float(args.flood_only[1]), args.flood_only[2])
@@ -385,20 +384,29 @@ def main() -> None:
         "machine": {"cpus": os.cpu_count(), "load": os.getloadavg()},
         "flood_kind": args.flood,
     }
-    print("baseline (no ROS)...", file=sys.stderr, flush=True)
-    baseline = subprocess.run(
-        [sys.executable, __file__, "--bare-only", "10"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=True,
-    )
-    results["no_ros_loop"] = json.loads(baseline.stdout.splitlines()[-1])
     with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
-        for name, rate in (("quiet", 0.0), ("flood", args.flood_rate)):
+        folder = Path(tmp)
+        print("baseline (the control process alone)...", file=sys.stderr, flush=True)
+        results["baseline"] = bare(10.0, folder)
+        scenarios = [
+            ("quiet", 0.0, []),
+            ("flood", args.flood_rate, []),
+            ("record", args.flood_rate, ["--record", str(folder / "bag")]),
+        ]
+        if args.threaded:
+            scenarios += [
+                ("threaded_quiet", 0.0, ["--threaded"]),
+                ("threaded_flood", args.flood_rate, ["--threaded"]),
+            ]
+        for name, rate, options in scenarios:
             print(f"scenario {name}...", file=sys.stderr, flush=True)
-            results[name] = scenario(name, args.samples, rate, Path(tmp), args.flood)
+            results[name] = scenario(name, args.samples, rate, folder, args.flood, options)
+        base = results["baseline"]["jitter_rms_ms"]
+        results["jitter_ratio_to_baseline"] = {
+            name: round(results[name]["loop_total"]["jitter_rms_ms"] / base, 2)
+            for name, _, _ in scenarios
+            if "loop_total" in results[name]
+        }
     print(json.dumps(results, indent=2))
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n")

@@ -258,10 +258,15 @@ def run(
         session.attach(parts.Snapshot(snapshot))
     bag = None if no_record else (record or _default_bag(stack))
     if ros:
+        from cartesio_cli.realtime.launch import CoreOptions
         from cartesio_cli.ros.server import ServerConfig
 
         config = ServerConfig(domain_id=domain_id, subnet=subnet, stack_dirs=stack_dirs)
-        _serve_ros(session, bag, bag_storage, config, duration)
+        session.close()  # built to check the stack and print it: the loop runs in its process
+        core = CoreOptions(
+            stack, None, rate, backend, feedback, robot, record=bag, bag_storage=bag_storage
+        )
+        _serve_ros(core, config, duration)
         return
     if bag is not None:
         from cartesio_cli.record.recorder import BagRecording
@@ -288,38 +293,40 @@ def _default_bag(stack: Path) -> Path:
     return Path(default_bag_path(stack))
 
 
-def _serve_ros(
-    session: Session,
-    bag: Path | None,
-    storage: str,
-    config: Any,
-    duration: float | None,
-) -> None:
-    """Serve the ROS 2 API in real time until Ctrl-C (or ``duration``), recording the run."""
-    from cartesio_cli.ros.server import serve
-
-    def prepare(server: Any) -> None:
-        if bag is not None:
-            from cartesio_cli.record.recorder import BagRecording
-
-            session.attach(BagRecording(bag, runner=server.runner, storage=storage))
+def _serve_ros(core_options: Any, config: Any, duration: float | None) -> None:
+    """Serve the ROS 2 API until Ctrl-C (or ``duration``): the loop in a control process of
+    its own (which records the run), the ROS 2 bridge in this one."""
+    from cartesio_cli.realtime.launch import CoreProcess
+    from cartesio_cli.realtime.remote import CoreClient
+    from cartesio_cli.ros.server import CartesianServer, serve
 
     def ready(server: Any) -> None:
         tasks = ", ".join(server.bridge.latest.tasks)
-        console.print(f"[green]serving /cartesian[/] ({tasks}); Ctrl-C to stop")
+        console.print(
+            f"[green]serving /cartesian[/] ({tasks}); control process {core.name} "
+            f"(pid {core.pid}); Ctrl-C to stop"
+        )
 
-    session.loop.schedule = None  # the stack's targets are for offline runs
+    core = CoreProcess(core_options).start()
+    for line in core.ready.get("rt", []):
+        console.print(f"real time: {line}")
     try:
-        timing = serve(session, config, duration, on_ready=ready, prepare=prepare)
+        client = CoreClient(core.name, source="ros")
+        try:
+            serve(CartesianServer.of_core(client, config), None, duration, on_ready=ready)
+        finally:
+            client.close()
     finally:
-        session.close()
-    console.print(
-        f"loop: {timing.ticks} ticks, period jitter RMS {timing.jitter_rms * 1e3:.3f} ms "
-        f"(p99 {timing.jitter_p99 * 1e3:.3f} ms), compute p50 {timing.compute_p50 * 1e6:.0f} µs "
-        f"p99 {timing.compute_p99 * 1e6:.0f} µs, overruns {timing.overruns}"
-    )
-    for line in session.summaries():
-        console.print(line)
+        core.stop()
+    t = core.timing or {}
+    if t:
+        console.print(
+            f"loop: {t['ticks']} ticks, period jitter RMS {t['jitter_rms'] * 1e3:.3f} ms "
+            f"(p99 {t['jitter_p99'] * 1e3:.3f} ms), compute p50 {t['compute_p50'] * 1e6:.0f} µs "
+            f"p99 {t['compute_p99'] * 1e6:.0f} µs, overruns {t['overruns']}"
+        )
+    if core_options.record is not None:
+        console.print(f"recording: {core_options.record}  (cartesio info {core_options.record})")
 
 
 def _run_with_web(session: Session, host: str, port: int, duration: float) -> RunStats:

@@ -423,3 +423,45 @@ TimeoutOpt = Annotated[
     float,
     duration_option("Seconds to wait for an answer.", "--timeout"),
 ]
+
+
+def core_name(text: str) -> str:
+    """A control process name: 1 to 80 printable characters, no ``/``."""
+    name = name_text("control process name", 80)(text)
+    if "/" in name:
+        raise typer.BadParameter(f"a control process name has no '/', got {text!r}")
+    return name
+
+
+CoreNameOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--name",
+        help="Name clients use to reach the control process (default: cartesio-<pid>).",
+        parser=core_name,
+    ),
+]
+AttachOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--attach",
+        help="Serve the running control process of this name (no stack: it has one).",
+        parser=core_name,
+    ),
+]
+RtCpuOpt = Annotated[
+    int | None,
+    typer.Option("--rt-cpu", help="Pin the control process to this CPU.", min=0, max=4095),
+]
+RtPriorityOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--rt-priority",
+        help="SCHED_FIFO priority 1-99 of the control process (falls back, saying so).",
+        min=1,
+        max=99,
+    ),
+]
+RtLockOpt = Annotated[
+    bool, typer.Option("--rt-lock-memory", help="mlockall the control process's memory.")
+]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from cartesio_cli.runtime.snapshot import Snapshot
+from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
 
 #: Contact pairs per row on MuJoCo (more are dropped from the row, and counted).
 MAX_CONTACT_PAIRS = 24
@@ -32,13 +32,15 @@ class TaskLayout:
     distal_link: str
     rows: int
     has_pose: bool
-    # active, gain, mode, state, base; weight[rows]; error[rows]; ref 7, pose 7, twist 6
+    # active, gain, mode, state, base; weight[rows]; error[rows]; ref 7, pose 7, twist 6;
+    # reference position of each posture joint
     offset: int
+    posture: list[str] = field(default_factory=list)  # joints of a posture reference
 
     @property
     def size(self) -> int:
         """Number of floats."""
-        return 5 + 2 * self.rows + (20 if self.has_pose else 0)
+        return 5 + 2 * self.rows + (20 if self.has_pose else 0) + len(self.posture)
 
 
 @dataclass
@@ -156,6 +158,7 @@ def layout_for(loop: Any, snapshot: Snapshot, sim: Any | None = None, version: i
             rows=int(t.error.size),
             has_pose=t.pose is not None and t.reference is not None,
             offset=0,
+            posture=list(t.posture_reference or {}),
         )
         for t in snapshot.tasks.values()
     ]
@@ -185,8 +188,9 @@ class RowEncoder:
         self.strings = strings
         self.sim = sim
         self.truncated_contacts = 0
-        self._tasks = [(t.offset, t.rows, t.has_pose) for t in layout.tasks]
+        self._tasks = [(t.offset, t.rows, t.has_pose, len(t.posture)) for t in layout.tasks]
         self._names = [t.name for t in layout.tasks]
+        self._postures = [t.posture for t in layout.tasks]
 
     def matches(self, snapshot: Snapshot) -> bool:
         """Whether the snapshot still has this layout's tasks and sizes."""
@@ -194,8 +198,12 @@ class RowEncoder:
         if snapshot.q.size != lay.nq or list(snapshot.tasks) != self._names:
             return False
         return all(
-            t.error.size == rows and ((t.pose is not None) == has_pose)
-            for t, (_, rows, has_pose) in zip(snapshot.tasks.values(), self._tasks, strict=True)
+            t.error.size == rows
+            and (t.pose is not None) == has_pose
+            and list(t.posture_reference or {}) == posture
+            for t, (_, rows, has_pose, _), posture in zip(
+                snapshot.tasks.values(), self._tasks, self._postures, strict=True
+            )
         )
 
     def encode(self, snapshot: Snapshot, wall: float, row: np.ndarray) -> None:
@@ -214,7 +222,9 @@ class RowEncoder:
         row[o : o + nq] = snapshot.q
         row[o + nq : o + nq + nv] = snapshot.v
         row[o + nq + nv : o + nq + nv + 3] = snapshot.com
-        for task, (o, rows, has_pose) in zip(snapshot.tasks.values(), self._tasks, strict=True):
+        for task, (o, rows, has_pose, joints) in zip(
+            snapshot.tasks.values(), self._tasks, strict=True
+        ):
             row[o] = task.active
             row[o + 1] = task.lambda_
             row[o + 2] = code(task.control_mode)
@@ -223,11 +233,14 @@ class RowEncoder:
             o += 5
             row[o : o + rows] = task.weight
             row[o + rows : o + 2 * rows] = task.error
+            o += 2 * rows
             if has_pose:
-                o += 2 * rows
                 row[o : o + 7] = to_xyzquat(task.reference)
                 row[o + 7 : o + 14] = to_xyzquat(task.pose)
                 row[o + 14 : o + 20] = task.velocity_reference
+                o += 20
+            if joints:
+                row[o : o + joints] = list(task.posture_reference.values())  # type: ignore[union-attr]
         if self.sim is not None:
             self._encode_sim(row)
 
@@ -252,3 +265,64 @@ class RowEncoder:
             row[o + 1] = self.strings.code(body2)
             row[o + 2 : o + 5] = force
             o += 5
+
+
+class RowDecoder:
+    """Snapshots back from rows: the inverse of :class:`RowEncoder`, run by the clients of a
+    control process. ``strings`` maps codes to text and grows as string events arrive."""
+
+    def __init__(self, layout: Layout, strings: dict[int, str], joint_names: list[str]) -> None:
+        self.layout = layout
+        self.strings = strings
+        self.joint_names = joint_names
+
+    def _text(self, code: float) -> str:
+        return self.strings.get(int(code), "?")
+
+    def decode(self, row: np.ndarray) -> Snapshot:
+        """The snapshot a row holds (arrays are copies: the row may be reused)."""
+        lay, text = self.layout, self._text
+        o, nq, nv = lay.q_offset, lay.nq, lay.nv
+        tasks: dict[str, TaskSnapshot] = {}
+        for t in lay.tasks:
+            p = t.offset
+            rows = t.rows
+            pose = reference = twist = None
+            posture = None
+            w = p + 5 + 2 * rows
+            if t.has_pose:
+                reference = pin.XYZQUATToSE3(row[w : w + 7])
+                pose = pin.XYZQUATToSE3(row[w + 7 : w + 14])
+                twist = row[w + 14 : w + 20].copy()
+                w += 20
+            if t.posture:
+                posture = dict(zip(t.posture, row[w : w + len(t.posture)].tolist(), strict=True))
+            tasks[t.name] = TaskSnapshot(
+                name=t.name,
+                kind=t.kind,
+                active=bool(row[p]),
+                lambda_=float(row[p + 1]),
+                weight=row[p + 5 : p + 5 + rows].copy(),
+                error=row[p + 5 + rows : p + 5 + 2 * rows].copy(),
+                base_link=text(row[p + 4]),
+                distal_link=t.distal_link,
+                control_mode=text(row[p + 2]),
+                state=text(row[p + 3]),
+                pose=pose,
+                reference=reference,
+                velocity_reference=twist,
+                posture_reference=posture,
+            )
+        return Snapshot(
+            tick=int(row[0]),
+            time=float(row[1]),
+            controller=text(row[4]),
+            q=row[o : o + nq].copy(),
+            v=row[o + nq : o + nq + nv].copy(),
+            joint_names=self.joint_names,
+            com=row[o + nq + nv : o + nq + nv + 3].copy(),
+            tasks=tasks,
+            solver_status=text(row[5]),
+            compute_time=float(row[2]),
+            started=float(row[3]),
+        )

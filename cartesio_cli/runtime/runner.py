@@ -71,6 +71,10 @@ class TimingStats:
         if (compute if busy is None else busy) > self.period:
             self.overruns += 1
 
+    def gap(self) -> None:
+        """Ticks were missed (a reader lost some): the next tick starts no period."""
+        self._last_start = None
+
     def _ordered(self, ring: np.ndarray) -> np.ndarray:
         start = self.ticks % self.window if self.ticks >= self.window else 0
         values = np.roll(ring.copy(), -start)

@@ -63,6 +63,51 @@ class HqpResult:
         return self.status == "ok"
 
 
+@dataclass(slots=True)
+class _Limits:
+    """The bounds and inequality rows every level shares (``G`` may have no rows), and the
+    same widened by the bound tolerance: what a closed-form step may reach (:meth:`admit`)."""
+
+    x_l: np.ndarray
+    x_u: np.ndarray
+    G: np.ndarray
+    h_l: np.ndarray
+    h_u: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    g_lo: np.ndarray | None
+    g_hi: np.ndarray | None
+
+    @classmethod
+    def of(
+        cls, x_l: np.ndarray, x_u: np.ndarray, G: np.ndarray, h_l: np.ndarray, h_u: np.ndarray,
+        tol: float,
+    ) -> _Limits:  # fmt: skip
+        rows = G.shape[0] > 0
+        return cls(
+            x_l, x_u, G, h_l, h_u, x_l - tol, x_u + tol,
+            h_l - tol if rows else None, h_u + tol if rows else None,
+        )  # fmt: skip
+
+    def admit(self, x: np.ndarray) -> bool:
+        """Whether ``x`` satisfies the bounds and inequality rows (within the tolerance)."""
+        if np.count_nonzero(x < self.lo) or np.count_nonzero(x > self.hi):
+            return False
+        if self.g_lo is None or self.g_hi is None:
+            return True
+        gx = self.G @ x
+        return not (np.count_nonzero(gx < self.g_lo) or np.count_nonzero(gx > self.g_hi))
+
+
+@dataclass(slots=True)
+class _Regularization:
+    """The cost every level adds, ``½ xᵀPx + cᵀx``; ``P`` None means ``ε I`` (and ``c = 0``)."""
+
+    eps: float
+    P: np.ndarray | None = None
+    c: np.ndarray | None = None
+
+
 class HierarchicalQp:
     """Solves a list of :class:`LevelProblem` by strict priority, reusing solver objects."""
 
@@ -88,10 +133,14 @@ class HierarchicalQp:
         self.equality_tolerance = 1e-6
         self.always_qp = always_qp
         self._eye = np.eye(nv)
+        self._eps_eye = (regularization, regularization * self._eye)
         self._empty_rows = np.zeros((0, nv))
         self._empty = np.zeros(0)
         self._inf = np.full(nv, np.inf)  # "no bound" on the step of a reduced level
         self._minus_inf = -self._inf
+        self._no_freedom = np.zeros((nv, 0))
+        # [0; I] (Fortran order) by (size, rank): the columns of Q that span a null space.
+        self._tails: dict[tuple[int, int], np.ndarray] = {}
 
     def solve(
         self,
@@ -110,41 +159,32 @@ class HierarchicalQp:
         leave no way to satisfy them, the result is ``infeasible`` with zero velocity.
         """
         nv = self.nv
-        P_reg, c_reg = self._regularization_terms(regularizer)
+        reg = self._regularization_terms(regularizer)
         # What every level shares: the regularisation cost and the limits (no equalities,
         # the higher levels are eliminated through the null-space basis).
-        base = Qp(
-            P_reg,
-            c_reg,
-            self._empty_rows,
-            self._empty,
+        limits = _Limits.of(
+            x_l,
+            x_u,
             self._empty_rows if G is None else G,
             self._empty if h_l is None else h_l,
             self._empty if h_u is None else h_u,
-            x_l,
-            x_u,
+            self.bound_tolerance,
         )
         null: np.ndarray | None = None  # basis of the free directions; None means all of R^nv
         x = np.zeros(nv)
+        moved = False  # whether a level has moved x from the origin
         statuses: list[str] = []
         for i, level in enumerate(levels):
             if null is not None and null.shape[1] == 0:
                 statuses.append("skipped (no freedom left)")
                 continue
-            # Reduced problem in z (x = x_prev + N z): ½ zᵀHz + gᵀz.
-            AN = level.A if null is None else level.A @ null
-            WAN = AN * level.w[:, None]
-            grad = level.A.T @ (level.w * (level.A @ x - level.b)) + P_reg @ x + c_reg
-            if null is None:
-                H, g = AN.T @ WAN + P_reg, grad
-            else:
-                H, g = AN.T @ WAN + null.T @ P_reg @ null, null.T @ grad
+            AN, H, g = self._reduced(level, null, x if moved else None, reg)
             z = None if self.always_qp else self._closed_form(H, g)
             x_new = None if z is None else (x + z if null is None else x + null @ z)
-            if x_new is not None and self._feasible(x_new, base):
+            if x_new is not None and limits.admit(x_new):
                 statuses.append("closed-form")
             else:
-                res = self._qp(i, H, g, null, x, base)
+                res = self._qp(i, H, g, null, x, limits)
                 statuses.append(res.status)
                 if not res.ok:
                     if i == 0:
@@ -153,8 +193,8 @@ class HierarchicalQp:
                 step = res.x if null is None else null @ res.x
                 # Interior-point solutions sit within the solver tolerance of active bounds:
                 # project so that a bound is never exceeded, even by 1e-9.
-                x_new = np.clip(x + step, base.x_l, base.x_u)
-            x = x_new
+                x_new = np.clip(x + step, x_l, x_u)
+            x, moved = x_new, True
             if i == 0 and hard_first_level:
                 residual = float(np.abs(level.A @ x - level.b)[level.w > 0].max(initial=0.0))
                 if residual > self.equality_tolerance:
@@ -165,14 +205,48 @@ class HierarchicalQp:
                         statuses,
                     )
             if i + 1 < len(levels):
-                null = self._shrink_null_space(null, AN[level.w > 0])
+                null = self._shrink_null_space(null, AN, level.w)
         return HqpResult(x, "ok", "", statuses)
 
     # ------------------------------------------------------------------ pieces
+    def _reduced(
+        self,
+        level: LevelProblem,
+        null: np.ndarray | None,
+        x: np.ndarray | None,
+        reg: _Regularization,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The level in the step ``z`` (``x + N z``): ``AN = A N`` and ``½ zᵀHz + gᵀz``.
+
+        ``H = (AN)ᵀW(AN) + NᵀPN`` and ``g = (AN)ᵀW(A x − b) + Nᵀ(P x + c)``; ``x`` None is the
+        origin. With ``P = ε I`` (no regularisation tasks), ``NᵀPN = ε I`` (``N`` has
+        orthonormal columns).
+        """
+        A = level.A
+        AN = A if null is None else A @ null
+        WAN = AN * level.w[:, None]
+        H = AN.T @ WAN
+        g = WAN.T @ (-level.b if x is None else A @ x - level.b)
+        if reg.P is None:
+            r = H.shape[0]
+            H += self._eps_eye[1] if r == self.nv else self._eps_eye[1][:r, :r]
+            if x is not None:
+                g += reg.eps * (x if null is None else null.T @ x)
+            return AN, H, g
+        assert reg.c is not None
+        H += reg.P if null is None else null.T @ reg.P @ null
+        gradient = reg.c if x is None else reg.P @ x + reg.c
+        g += gradient if null is None else null.T @ gradient
+        return AN, H, g
+
     def _closed_form(self, H: np.ndarray, g: np.ndarray) -> np.ndarray | None:
-        """Minimiser of ½zᵀHz + gᵀz (H positive definite), or None if the solve fails."""
-        _, z, info = lapack.dposv(H, -g)
-        if info != 0 or not np.all(np.isfinite(z)):
+        """Minimiser of ½zᵀHz + gᵀz (H positive definite), or None if the solve fails.
+
+        ``H`` is symmetric: its transpose is the same matrix, in the Fortran order LAPACK
+        takes without a conversion.
+        """
+        _, z, info = lapack.dposv(H.T, -g)
+        if info != 0 or np.count_nonzero(np.isfinite(z)) != z.size:
             return None
         return z
 
@@ -183,7 +257,7 @@ class HierarchicalQp:
         g: np.ndarray,
         null: np.ndarray | None,
         x: np.ndarray,
-        base: Qp,
+        base: _Limits,
     ) -> QpResult:
         """The level's QP in the step ``z``: box bounds at the top level, rows below it."""
         n = H.shape[0]
@@ -210,42 +284,46 @@ class HierarchicalQp:
         retry.status = f"{result.status} -> {self.fallback.name} {retry.status}"
         return retry
 
-    def _feasible(self, x: np.ndarray, limits: Qp) -> bool:
-        """Whether ``x`` satisfies the bounds and inequality rows of ``limits``."""
-        tol = self.bound_tolerance
-        if (x < limits.x_l - tol).any() or (x > limits.x_u + tol).any():
-            return False
-        if limits.G.shape[0]:
-            gx = limits.G @ x
-            return not ((gx < limits.h_l - tol).any() or (gx > limits.h_u + tol).any())
-        return True
-
-    def _regularization_terms(
-        self, regularizer: LevelProblem | None
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def _regularization_terms(self, regularizer: LevelProblem | None) -> _Regularization:
         eps = self.regularization
         if regularizer is None:
-            return eps * self._eye, np.zeros(self.nv)
+            if self._eps_eye[0] != eps:  # changed since construction
+                self._eps_eye = (eps, eps * self._eye)
+            return _Regularization(eps)
         Aw = regularizer.A * regularizer.w[:, None]
         P = eps * (regularizer.A.T @ Aw) + REGULARIZER_RIDGE * self._eye
-        return P, -eps * (Aw.T @ regularizer.b)
+        return _Regularization(eps, P, -eps * (Aw.T @ regularizer.b))
 
-    def _shrink_null_space(self, null: np.ndarray | None, AN: np.ndarray) -> np.ndarray:
-        """Remove from ``N`` the directions the rows ``AN`` (in z coordinates) now fix."""
-        r = self.nv if null is None else null.shape[1]
+    def _shrink_null_space(
+        self, null: np.ndarray | None, AN: np.ndarray, w: np.ndarray
+    ) -> np.ndarray:
+        """Remove from ``N`` the directions the rows ``AN`` (in z coordinates) of weight
+        ``w > 0`` now fix."""
+        positive = w > 0
+        if np.count_nonzero(positive) < w.size:
+            AN = AN[positive]
+        r = AN.shape[1]
         if AN.shape[0] == 0:
             return self._eye if null is None else null
         # Rank-revealing QR with column pivoting of ANᵀ (r × m): the first `rank` columns of
         # the complete Q span the fixed directions, the remaining ones the null space.
-        qr, _, tau, _, info = lapack.dgeqp3(np.asfortranarray(AN.T))
-        k = min(qr.shape)
-        diag = np.abs(np.diag(qr)[:k])
-        scale = max(1.0, float(np.abs(AN).max(initial=0.0)))
+        qr, _, tau, _, info = lapack.dgeqp3(AN.T)
+        diag = np.abs(qr.diagonal())
+        scale = max(1.0, float(np.abs(AN).max()))
         rank = int(np.count_nonzero(diag > self.rank_tolerance * scale))
         if info != 0 or rank == 0:
             return self._eye if null is None else null
-        square = np.zeros((r, r), order="F")
-        square[:, :k] = qr[:, :k]
-        q, _, _ = lapack.dorgqr(square, tau[:k])
-        complement = q[:, rank:]
+        if rank == r:
+            return self._no_freedom
+        # The remaining columns of Q: the reflectors applied to the last columns of I.
+        complement, _, _ = lapack.dormqr(
+            "L", "N", qr[:, : tau.size], tau, self._tail(r, rank), r - rank
+        )
         return complement if null is None else null @ complement
+
+    def _tail(self, r: int, rank: int) -> np.ndarray:
+        """The last ``r - rank`` columns of the r × r identity, in Fortran order (cached)."""
+        tail = self._tails.get((r, rank))
+        if tail is None:
+            tail = self._tails[(r, rank)] = np.asfortranarray(np.eye(r)[:, rank:])
+        return tail

@@ -1,14 +1,17 @@
-"""The ROS 2 server: a session's controller in its real-time thread, its API on ROS 2.
+"""The ROS 2 server: a controller's API on ROS 2.
 
-Four threads: the control loop (:class:`RealtimeRunner`, fixed rate), two ROS executors —
-the reference topics on an events executor (node ``/cartesian_references``), services, reach
-actions and parameters on node ``/cartesian`` — which only submit commands, and the
-publisher (snapshots -> messages). :func:`serve` runs one until SIGINT/SIGTERM (or for a
-duration); ``python -m cartesio_cli.ros.server STACK`` (:mod:`~cartesio_cli.ros.server.__main__`)
-builds a session and does it from the command line.
+The controller runs either in a control process of its own (the default of
+``python -m cartesio_cli.ros.server``, :mod:`~cartesio_cli.ros.server.__main__`, and of
+``cartesio run --ros``), reached through a :class:`~cartesio_cli.realtime.remote.CoreClient`,
+or in a thread of this process (:class:`RealtimeRunner`, ``--threaded``). The server sees
+only the runner API either way. Its threads: two ROS executors — the reference topics on an
+events executor (node ``/cartesian_references``), services, reach actions and parameters on
+node ``/cartesian`` — which only submit commands, and the publisher (snapshots -> messages).
+:func:`serve` runs one until SIGINT/SIGTERM (or for a duration).
 
-The server takes any :class:`ServedSession` (a :class:`~cartesio_cli.session.Session` is one):
-it needs the session's loop, robot and stack, not the composition root that built them.
+The threaded server takes any :class:`ServedSession` (a :class:`~cartesio_cli.session.Session`
+is one): it needs the session's loop, robot and stack, not the composition root that built
+them.
 """
 
 from __future__ import annotations
@@ -79,22 +82,55 @@ class ServerConfig:
 
 
 class CartesianServer:
-    """The ROS 2 API of one running controller (start, then stop; or use as a context)."""
+    """The ROS 2 API of one running controller (start, then stop; or use as a context).
 
-    def __init__(self, session: ServedSession, config: ServerConfig | None = None) -> None:
-        self.session = session
+    ``runner``: the loop, as a :class:`RealtimeRunner` this server starts and stops, or a
+    :class:`~cartesio_cli.realtime.remote.CoreClient` of a control process that outlives it
+    (build with :meth:`threaded` or :meth:`of_core`).
+    """
+
+    def __init__(
+        self,
+        runner: Any,
+        robot: RobotModel,
+        stack: Path | None,
+        config: ServerConfig | None = None,
+    ) -> None:
         self.config = config or ServerConfig()
-        loop_rate = 1.0 / session.loop.dt
-        self.config.check(loop_rate)
-        for name in session.loop.controller.get_task_list():
-            check_task_name(name)
-        every = 1
-        if self.config.publish_rate is not None:
-            every = max(1, round(loop_rate / self.config.publish_rate))
-        self.runner = RealtimeRunner(session.loop, snapshot_every=every)
+        self.config.check(1.0 / runner.loop.dt)
+        self.runner = runner
+        self.robot = robot
+        self.stack = stack
+        self.owns_loop = isinstance(runner, RealtimeRunner)
         self.ros: RosNode | None = None
         self._parts: list[Any] = []
         self._timers: list[Any] = []
+
+    @classmethod
+    def threaded(
+        cls, session: ServedSession, config: ServerConfig | None = None
+    ) -> CartesianServer:
+        """A server that runs ``session``'s loop in a thread of this process."""
+        config = config or ServerConfig()
+        loop_rate = 1.0 / session.loop.dt
+        config.check(loop_rate)
+        for name in session.loop.controller.get_task_list():
+            check_task_name(name)
+        every = 1
+        if config.publish_rate is not None:
+            every = max(1, round(loop_rate / config.publish_rate))
+        runner = RealtimeRunner(session.loop, snapshot_every=every)
+        return cls(runner, session.robot, session.problem.source, config)
+
+    @classmethod
+    def of_core(cls, client: Any, config: ServerConfig | None = None) -> CartesianServer:
+        """A server for the control process ``client`` is connected to (it publishes every
+        tick; ``publish_rate`` thins the solution topic here)."""
+        latest = client.latest
+        for name in latest.tasks:
+            check_task_name(name)
+        stack = Path(client.loop.stack) if client.loop.stack else None
+        return cls(client, client.loop.robot, stack, config)
 
     def start(self) -> None:
         """Start the loop, create the node with the whole API, start publishing."""
@@ -120,8 +156,9 @@ class CartesianServer:
         node = self.ros.node
         GuardedParameterService(node)
         streams = self.ros.add_node(STREAMS_NODE_NAME, events=True, enable_rosout=False)
-        self.runner.start()
-        policy = StackPolicy.of([self.session.problem.source], config.stack_dirs)
+        if self.owns_loop:
+            self.runner.start()
+        policy = StackPolicy.of([self.stack], config.stack_dirs)
         self.bridge = LoopBridge(self.runner, stacks=policy)
         tasks = self.bridge.latest.tasks.values()
         self.endpoints = [TaskEndpoints(node, self.bridge, t, streams) for t in tasks]
@@ -137,7 +174,7 @@ class CartesianServer:
             tasks=config.task_rate,
             heartbeat=config.heartbeat_rate,
         )
-        self.publisher = SnapshotPublisher(node, self.bridge, rates, TfTree(self.session.robot))
+        self.publisher = SnapshotPublisher(node, self.bridge, rates, TfTree(self.robot))
         self.publisher.start()
         self.ros.start()
 
@@ -150,7 +187,8 @@ class CartesianServer:
         if self.ros is not None:
             self.ros.close()
             self.ros = None
-        self.runner.stop()
+        if self.owns_loop:
+            self.runner.stop()
         return self.runner.timing.summary()
 
     @property
@@ -167,13 +205,16 @@ class CartesianServer:
 
 
 def serve(
-    session: ServedSession,
+    target: ServedSession | CartesianServer,
     config: ServerConfig | None = None,
     duration: float | None = None,
     on_ready: Callable[[CartesianServer], None] | None = None,
     prepare: Callable[[CartesianServer], None] | None = None,
 ) -> TimingSummary:
-    """Serve ``session`` on ROS 2 until SIGINT/SIGTERM (or ``duration`` s); clean shutdown.
+    """Serve on ROS 2 until SIGINT/SIGTERM (or ``duration`` s); clean shutdown.
+
+    ``target``: a server (e.g. :meth:`CartesianServer.of_core`), or a session to serve in a
+    thread of this process (:meth:`CartesianServer.threaded` with ``config``).
 
     ``prepare(server)`` runs before the loop starts (e.g. to attach a recorder to
     ``server.runner``); ``on_ready(server)`` once it serves.
@@ -190,13 +231,16 @@ def serve(
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, on_signal)
-    server = CartesianServer(session, config)
+    server = (
+        target if isinstance(target, CartesianServer) else CartesianServer.threaded(target, config)
+    )
     if prepare is not None:
         prepare(server)
     # A thread waiting for the GIL gets it after at most the switch interval (5 ms by
     # default): far too long for a 1 kHz loop sharing the process with the ROS threads.
     switch = sys.getswitchinterval()
-    sys.setswitchinterval(min(switch, session.loop.dt / 5))
+    if server.owns_loop:
+        sys.setswitchinterval(min(switch, server.runner.loop.dt / 5))
     try:
         server.start()
         if on_ready is not None:

@@ -1,0 +1,330 @@
+"""A client of a control process: the runner API (:class:`~cartesio_cli.runtime.runner.
+RealtimeRunner`'s) over shared memory, so the ROS bridge, the REPL or a recorder run the same
+code whether the loop is a thread of theirs or another process.
+
+One reader thread follows the broadcast ring: it decodes each snapshot row into a
+:class:`~cartesio_cli.runtime.snapshot.Snapshot` (for :attr:`CoreClient.latest`, the
+subscribers and :meth:`CoreClient.wait_for_tick`), completes the futures of this client's
+commands from their replies, and watches the socket: when the control process ends, for any
+reason, :attr:`CoreClient.error` says so within :data:`LIVENESS_CHECK` seconds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import json
+import queue
+import socket
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.realtime import protocol
+from cartesio_cli.realtime.protocol import STATUS
+from cartesio_cli.realtime.shm import BroadcastRing, ByteQueue, Segment
+from cartesio_cli.record.layout import Layout, RowDecoder
+from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.runner import TimingStats
+from cartesio_cli.runtime.snapshot import Snapshot
+
+if TYPE_CHECKING:
+    from cartesio_cli.robot.model import RobotModel
+
+LIVENESS_CHECK = 0.02  # s between looks at the socket
+IDLE_POLL = 0.0003  # s the reader sleeps when the ring has nothing new
+
+
+@dataclass(frozen=True)
+class LoopCounters:
+    """The loop's limit-violation counters (as :class:`~cartesio_cli.runtime.loop.RunStats`
+    has them)."""
+
+    position_violations: int
+    velocity_violations: int
+
+
+@dataclass(frozen=True)
+class FaultCounters:
+    """How many faults the loop recorded, and the last one's message."""
+
+    count: int
+    last: str
+
+
+class LoopView:
+    """What clients read of the remote loop (the attributes of a ``ControlLoop`` they use)."""
+
+    def __init__(self, client: CoreClient, welcome: dict[str, Any]) -> None:
+        self._client = client
+        self.dt = float(welcome["dt"])
+        self.stack = str(welcome.get("stack") or "")
+        self._robot_description = dict(welcome.get("robot") or {})
+        self._robot: RobotModel | None = None
+        self.last_fault = ""
+
+    @property
+    def ticks(self) -> int:
+        """Ticks the loop has run."""
+        return int(self._client.status("ticks"))
+
+    @property
+    def stats(self) -> LoopCounters:
+        """Limit violations so far."""
+        status = self._client.status
+        return LoopCounters(int(status("position_violations")), int(status("velocity_violations")))
+
+    @property
+    def faults(self) -> FaultCounters:
+        """Faults so far."""
+        return FaultCounters(int(self._client.status("faults")), self.last_fault)
+
+    @property
+    def robot(self) -> RobotModel:
+        """The robot model, built here from the description the control process gave."""
+        if self._robot is None:
+            from cartesio_cli.robot.model import RobotModel
+            from cartesio_cli.robot.source import RobotSource
+            from cartesio_cli.stack.loader import load_problem
+
+            d = self._robot_description
+            source = RobotSource(
+                robot_file=Path(d["robot_file"]) if d.get("robot_file") else None,
+                urdf=d.get("urdf"),
+                srdf=d.get("srdf"),
+                floating_base=bool(d.get("floating_base", False)),
+                home=d.get("home"),
+            )
+            problem = load_problem(self.stack) if self.stack else None
+            self._robot = RobotModel(source.config(problem))
+        return self._robot
+
+
+class CoreClient:
+    """A connection to the control process ``name`` (see the module docstring).
+
+    ``source`` tags this client's commands in recordings (``ros``, ``repl``...).
+    """
+
+    def __init__(self, name: str, source: str = "client", timeout: float = 5.0) -> None:
+        self.name = name
+        self.source = source
+        self.frames: tuple[str, ...] = ()
+        self.error: BaseException | None = None
+        self.latest: Snapshot | None = None
+        self._queue = ByteQueue.create()
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self._sock.settimeout(timeout)
+        try:
+            self._sock.connect(protocol.address(name))
+            protocol.send(self._sock, {"source": source}, (self._queue.fd,))
+            welcome, fds = protocol.receive(self._sock)
+        except (OSError, ValueError, ConnectionError) as exc:
+            self._sock.close()
+            self._queue.close()
+            raise CartesioError(
+                f"no control process named '{name}' answers on this host ({exc})"
+            ) from None
+        self._sock.setblocking(False)
+        self.ring = BroadcastRing(Segment.from_fd(fds[0]))
+        self.id = int(welcome["client"])
+        self.pid = int(welcome["pid"])
+        self.loop = LoopView(self, welcome)
+        self.timing = TimingStats(self.loop.dt, 10_000)
+        self._strings = {int(k): str(v) for k, v in welcome["strings"].items()}
+        self._decoder = RowDecoder(
+            Layout.from_dict(welcome["layout"]), self._strings, list(welcome["joint_names"])
+        )
+        self._reader = self.ring.reader()
+        self._reader.next = int(welcome["start"])
+        self._ids = itertools.count(1)
+        self._pending: dict[int, Future[Any]] = {}
+        self._lock = threading.Lock()
+        self._published = threading.Condition()
+        self._subscribers: list[queue.Queue[Snapshot]] = []
+        self._sinks: list[Callable[[Snapshot], None]] = []
+        self._stop = threading.Event()
+        self._last_row = -2
+        self._thread = threading.Thread(
+            target=self._follow, name="cartesio-core-reader", daemon=True
+        )
+        self._thread.start()
+        if self.wait_for_tick(0, timeout) is None:
+            self.close()
+            raise CartesioError(f"the control process '{name}' publishes no state")
+
+    # ------------------------------------------------------------------ runner API
+    @property
+    def running(self) -> bool:
+        """Whether the control process is alive and its loop runs."""
+        return self.error is None and not self._stop.is_set()
+
+    @property
+    def dropped(self) -> int:
+        """Ring records this client missed (it fell more than a ring behind)."""
+        return self._reader.lost
+
+    def status(self, key: str) -> int:
+        """One of the loop's status counters (:data:`~cartesio_cli.realtime.protocol.STATUS`)."""
+        return int(self.ring.status[STATUS[key]])
+
+    def submit(self, command: Command) -> Future[Any]:
+        """Send a command; its future completes when the loop has applied it.
+
+        Checked here first (a malformed command raises at once and never travels).
+        """
+        if self.error is not None:
+            raise CartesioError(f"the control loop stopped: {self.error}")
+        command.validate()
+        with self._lock:
+            request = next(self._ids)
+            message = {
+                "id": request,
+                "method": command.method,
+                "task": command.task,
+                "args": command.args,
+            }
+            try:
+                data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
+            except (TypeError, ValueError) as exc:
+                raise CartesioError(
+                    f"command '{command.method}' is not plain data: {exc}"
+                ) from None
+            future: Future[Any] = Future()
+            self._pending[request] = future
+            if not self._queue.put(data):
+                del self._pending[request]
+                too_big = len(data) > self._queue.max_message
+                raise CartesioError(
+                    f"command '{command.method}' is too large ({len(data)} bytes)"
+                    if too_big
+                    else "the controller's command queue is full: retry later",
+                    task=command.task,
+                )
+        return future
+
+    def subscribe(self, maxsize: int = 10_000) -> queue.Queue[Snapshot]:
+        """A queue that receives every snapshot (dropping when full)."""
+        q: queue.Queue[Snapshot] = queue.Queue(maxsize)
+        self._subscribers.append(q)
+        return q
+
+    def unsubscribe(self, q: queue.Queue[Snapshot]) -> None:
+        """Stop delivering to ``q``."""
+        if q in self._subscribers:
+            self._subscribers.remove(q)
+
+    def add_sink(self, sink: Callable[[Snapshot], None]) -> None:
+        """Call ``sink(snapshot)`` on the reader thread for every snapshot."""
+        self._sinks.append(sink)
+
+    def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
+        """Block until a snapshot of tick >= ``tick`` arrives; None on timeout or loop end."""
+        deadline = time.monotonic() + timeout
+        with self._published:
+            while self.latest is None or self.latest.tick < tick:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self.error is not None:
+                    return None
+                self._published.wait(remaining)
+            return self.latest
+
+    def close(self) -> None:
+        """Leave: stop the reader, close the socket (the loop drops this client)."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(2.0)
+        self._sock.close()
+        self._fail_pending("the client closed")
+
+    def __enter__(self) -> CoreClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ reader thread
+    def _follow(self) -> None:
+        next_check = 0.0
+        try:
+            while not self._stop.is_set():
+                got = False
+                for record in self._reader.poll(256):
+                    got = True
+                    if record.row is not None:
+                        self._on_row(record.index, record.row)
+                    elif record.data is not None:
+                        self._on_event(record.data)
+                now = time.monotonic()
+                if now >= next_check:
+                    next_check = now + LIVENESS_CHECK
+                    self._check_alive()
+                if not got:
+                    time.sleep(IDLE_POLL)
+        except BaseException as exc:  # the loop's end (or a bug here): every waiter hears it
+            self.error = exc
+        finally:
+            with self._published:
+                self._published.notify_all()
+            self._fail_pending(f"the control loop stopped: {self.error}")
+
+    def _check_alive(self) -> None:
+        try:
+            data = self._sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            raise ConnectionError(f"control process '{self.name}' is gone ({exc})") from None
+        if not data:
+            raise ConnectionError(f"control process '{self.name}' (pid {self.pid}) ended")
+
+    def _on_row(self, index: int, row: Any) -> None:
+        snapshot = self._decoder.decode(row)
+        if index != self._last_row + 1:
+            self.timing.gap()  # a lost row: no period across it
+        self._last_row = index
+        self.timing.record(snapshot.started or 0.0, snapshot.compute_time, 0.0)
+        self.timing.overruns = self.status("overruns")
+        with self._published:
+            self.latest = snapshot
+            self._published.notify_all()
+        for q in self._subscribers:
+            with contextlib.suppress(queue.Full):  # a slow subscriber loses, never stalls
+                q.put_nowait(snapshot)
+        for sink in self._sinks:
+            sink(snapshot)
+
+    def _on_event(self, data: bytes) -> None:
+        message = json.loads(data)
+        kind = message.get("t")
+        if kind == "reply":
+            if message.get("client") != self.id:
+                return
+            with self._lock:
+                future = self._pending.pop(message.get("id"), None)
+            if future is None or not future.set_running_or_notify_cancel():
+                return
+            if message.get("ok"):
+                future.set_result(message.get("value"))
+            else:
+                future.set_exception(CartesioError(str(message.get("error"))))
+        elif kind == "string":
+            self._strings[int(message["code"])] = str(message["text"])
+        elif kind == "layout":
+            self._decoder.layout = Layout.from_dict(message["layout"])
+        elif kind == "fault":
+            self.loop.last_fault = str(message.get("text", ""))
+        elif kind == "bye":
+            raise ConnectionError(f"control process '{self.name}' stopped")
+
+    def _fail_pending(self, why: str) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, {}
+        for future in pending.values():
+            if future.set_running_or_notify_cancel():
+                future.set_exception(CartesioError(why))
