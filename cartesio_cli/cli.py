@@ -268,16 +268,22 @@ def run(
         )
         _serve_ros(core, config, duration)
         return
+    duration = 5.0 if duration is None else duration
+    if web:
+        from cartesio_cli.realtime.launch import CoreOptions
+
+        session.close()  # built to check the stack and print it: the loop runs in its process
+        core = CoreOptions(
+            stack, None, rate, backend, feedback, robot, True, record=bag, bag_storage=bag_storage
+        )
+        _run_with_web(core, web_host, web_port, duration)
+        return
     if bag is not None:
         from cartesio_cli.record.recorder import BagRecording
 
         session.attach(BagRecording(bag, storage=bag_storage))
-    duration = 5.0 if duration is None else duration
-    if web:
-        stats = _run_with_web(session, web_host, web_port, duration)
-    else:
-        with console.status(f"running {duration:g} s on the {backend} backend..."):
-            stats = session.run(duration)
+    with console.status(f"running {duration:g} s on the {backend} backend..."):
+        stats = session.run(duration)
     _summary(session, stats, duration, rate)
     from cartesio_cli.backends.base import simulation_of
 
@@ -318,31 +324,44 @@ def _serve_ros(core_options: Any, config: Any, duration: float | None) -> None:
             client.close()
     finally:
         core.stop()
-    t = core.timing or {}
+    _print_core_timing(core.timing)
+    if core_options.record is not None:
+        console.print(f"recording: {core_options.record}  (cartesio info {core_options.record})")
+
+
+def _run_with_web(core_options: Any, host: str, port: int, duration: float) -> None:
+    """Serve the 3-D page (this process) while the loop runs in real time in a control
+    process of its own (which records the run)."""
+    from cartesio_cli.client.connection import core_link
+    from cartesio_cli.realtime.launch import CoreProcess
+    from cartesio_cli.viz import start_web
+
+    core = CoreProcess(core_options).start()
+    try:
+        with core_link(core.name) as link:
+            page = start_web(link, host, port)
+            console.print(f"web page: [bold]{page.url}[/] (Ctrl-C to stop)")
+            try:
+                page.wait(duration)
+            except KeyboardInterrupt:
+                pass
+            finally:
+                page.close()
+    finally:
+        core.stop()
+    _print_core_timing(core.timing)
+    if core_options.record is not None:
+        console.print(f"recording: {core_options.record}  (cartesio info {core_options.record})")
+
+
+def _print_core_timing(t: dict[str, Any] | None) -> None:
+    """The control process's loop timing, as it reported it when it stopped."""
     if t:
         console.print(
             f"loop: {t['ticks']} ticks, period jitter RMS {t['jitter_rms'] * 1e3:.3f} ms "
             f"(p99 {t['jitter_p99'] * 1e3:.3f} ms), compute p50 {t['compute_p50'] * 1e6:.0f} µs "
             f"p99 {t['compute_p99'] * 1e6:.0f} µs, overruns {t['overruns']}"
         )
-    if core_options.record is not None:
-        console.print(f"recording: {core_options.record}  (cartesio info {core_options.record})")
-
-
-def _run_with_web(session: Session, host: str, port: int, duration: float) -> RunStats:
-    """Serve the 3-D page while the loop runs in real time in its own thread."""
-    from cartesio_cli.viz import start_web
-
-    page = start_web(session, host, port)
-    console.print(f"web page: [bold]{page.url}[/] (Ctrl-C to stop)")
-    try:
-        page.wait(duration)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        page.close()
-        session.close()
-    return session.loop.stats
 
 
 @app.command()

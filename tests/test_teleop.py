@@ -64,7 +64,10 @@ def test_keyboard_jog_moves_the_task_and_it_stops_within_the_velocity_ttl() -> N
     child.close()
     assert child.exitstatus == 0, child.before[-500:]
     moving = [r for r in rows if r["state"] == "moving"]
-    assert moving and all(r["v"] == pytest.approx(0.05, abs=1e-3) for r in moving)
+    # At the commanded speed while the commands live; braking (v below it) after their TTL.
+    streaming = [r for r in moving if float(r["t"]) - float(r["cmd"]) <= DEFAULT_VELOCITY_TTL]
+    assert streaming and all(r["v"] == pytest.approx(0.05, abs=1e-3) for r in streaming)
+    assert all(float(r["v"]) <= 0.05 + 1e-3 for r in moving)
     last_cmd = max(float(r["cmd"]) for r in rows if "cmd" in r)
     first, final = rows[0], rows[-1]
     # It moved along +x only, about 0.05 m/s for as long as the keys came.

@@ -52,14 +52,15 @@ def behave(
         bool,
         typer.Option(
             "--realtime",
-            help="Run the loop in its own thread at wall-clock rate (timing, as on a robot); "
-            "the behaviour then commands it as a client, without ground-truth checks.",
+            help="Run the loop in a control process of its own at wall-clock rate (timing, as "
+            "on a robot); the behaviour then commands it as a client, without ground-truth "
+            "checks.",
         ),
     ] = False,
 ) -> None:
     """Run a behaviour (a state machine) against a backend, or a running server."""
     # Imported here: `cartesio --help` and `cartesio check` need none of the runtime.
-    from cartesio_cli.behave.launch import behaviour_stack, open_session, open_threaded
+    from cartesio_cli.behave.launch import behaviour_stack, open_realtime, open_session
     from cartesio_cli.behave.launch import connect as connect_robot
     from cartesio_cli.behave.progress import BehaviourProgress
     from cartesio_cli.behave.runner import load_behaviour, run_behaviour
@@ -69,7 +70,8 @@ def behave(
     cls = load_behaviour(file)
     behaviour = cls()
     session: Any = None
-    runner: Any = None
+    core: Any = None
+    remote: Any = None
     listeners: list[Listener] = []
     if connect:
         if video is not None or record is not None or realtime:
@@ -82,18 +84,20 @@ def behave(
     else:
         if realtime and video is not None:
             raise CartesioError("--video renders offline runs only (drop --realtime)")
-        session, robot = open_session(cls, file, backend, rate, video)
         where = f"the {backend} backend at {rate or cls.rate:g} Hz"
-        if realtime:
-            runner, robot = open_threaded(session, cls, file)
-            where += ", real time"
         if not no_record:
             from cartesio_cli.record.recorder import default_bag_path
 
             record = record or default_bag_path(file)
-            listeners.append(_recorder(session, record, cls.__name__, runner))
-        if runner is not None:
-            runner.start()
+        if realtime:
+            core, remote, robot = open_realtime(cls, file, backend, rate, record)
+            where += f", real time (control process {core.pid})"
+            if record is not None:
+                listeners.append(_remote_recorder(robot.client, cls.__name__))
+        else:
+            session, robot = open_session(cls, file, backend, rate, video)
+            if record is not None:
+                listeners.append(_recorder(session, record, cls.__name__))
     summary = (cls.__doc__ or "").strip().splitlines()
     console.print(f"[bold]{cls.__name__}[/] on {where}" + (f": {summary[0]}" if summary else ""))
     try:
@@ -102,32 +106,54 @@ def behave(
                 behaviour, robot, [progress.on_transition, *listeners], on_state=progress.on_state
             )
     finally:
-        if runner is not None:
-            runner.stop()
+        if remote is not None:
+            remote.close()
+        if core is not None:
+            core.stop()
         if session is not None:
             session.close()
         close = getattr(getattr(robot, "client", None), "close", None)
         if connect and close is not None:
             close()
     _summary(result, video, record)
-    if runner is not None:
-        _timing(runner)
+    if core is not None:
+        _timing(core, remote)
     if not result.success:
         raise typer.Exit(1)
 
 
-def _timing(runner: Any) -> None:
-    """The loop's wall-clock timing (the CartesI/O paper's Fig. 2 numbers)."""
-    console.print(f"loop timing: {runner.timing.describe()}")
-    if runner.error is not None:
-        console.print(f"[bold red]the control loop stopped:[/] {runner.error}")
+def _timing(core: Any, remote: Any) -> None:
+    """The control process's wall-clock timing (the CartesI/O paper's Fig. 2 numbers)."""
+    t = core.timing
+    if t:
+        console.print(
+            f"loop timing: {t['ticks']} ticks, period {t['period_mean'] * 1e3:.3f} ms (nominal "
+            f"{remote.loop.dt * 1e3:.3f}), jitter RMS {t['jitter_rms'] * 1e3:.3f} ms (p99 "
+            f"{t['jitter_p99'] * 1e3:.3f} ms); "
+            f"{t['overruns']} ticks longer than the period "
+            f"({100.0 * t['overruns'] / max(1, t['ticks']):.2f} %); compute p50 "
+            f"{t['compute_p50'] * 1e3:.3f} ms, p99 {t['compute_p99'] * 1e3:.3f} ms"
+        )
+    elif remote.error is not None:
+        console.print(f"[bold red]the control loop stopped:[/] {remote.error}")
 
 
-def _recorder(session: Any, path: Path, machine: str, runner: Any = None) -> Listener:
+def _remote_recorder(client: Any, machine: str) -> Listener:
+    """Every transition, to the control process's recording (a ``record_transition``)."""
+    from cartesio_cli.runtime.commands import Command
+
+    def on_transition(t: Transition) -> None:
+        args = {"machine": machine, "source": t.source, "target": t.target, "event": t.event}
+        client.call(Command("record_transition", None, args))
+
+    return on_transition
+
+
+def _recorder(session: Any, path: Path, machine: str) -> Listener:
     """Record the session to a bag; the returned listener records every transition."""
     from cartesio_cli.record.recorder import attach_recorder
 
-    recorder = attach_recorder(session, path, runner=runner)
+    recorder = attach_recorder(session, path)
 
     def on_transition(t: Transition) -> None:
         recorder.record_transition(t.time, machine, t.source, t.target, t.event)

@@ -11,7 +11,7 @@ from cartesio_cli.behave.robot import ClientRobot, InProcessRobot
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.session import Session
 
-__all__ = ["behaviour_stack", "connect", "open_session", "open_threaded"]
+__all__ = ["behaviour_stack", "connect", "open_realtime", "open_session"]
 
 
 def behaviour_stack(cls: type[Behaviour], path: Path) -> Path:
@@ -44,22 +44,34 @@ def open_session(
     return session, InProcessRobot(session)
 
 
-def open_threaded(session: Session, cls: type[Behaviour], path: Path) -> tuple[Any, ClientRobot]:
-    """A real-time runner for ``session`` (not started) and the client robot that drives it.
+def open_realtime(
+    cls: type[Behaviour],
+    path: Path,
+    backend: str = "mujoco",
+    rate: float | None = None,
+    record: Path | None = None,
+) -> tuple[Any, Any, ClientRobot]:
+    """The behaviour's stack in a control process of its own, at wall-clock rate, and the
+    client robot that drives it from this process: (control process, its client, robot).
 
-    The snapshots carry the task links' poses (the behaviour reads them with ``frame_pose``);
-    the runner's timing window spans the behaviour's whole budget.
+    The control process records the run (``record``); its snapshots carry the task links'
+    poses (the behaviour reads them with ``frame_pose``).
     """
+    from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
+    from cartesio_cli.realtime.remote import CoreClient
     from cartesio_cli.runtime.client import CartesianClient, LocalTransport
-    from cartesio_cli.runtime.runner import RealtimeRunner
-    from cartesio_cli.runtime.snapshot import task_frames
     from cartesio_cli.stack.loader import load_problem
 
-    window = max(10_000, round(cls.budget / session.loop.dt))
-    runner = RealtimeRunner(session.loop, frames=task_frames(session.loop), timing_window=window)
-    scene = load_problem(behaviour_stack(cls, path)).scene
-    client = CartesianClient(LocalTransport(runner, source="behaviour"))
-    return runner, ClientRobot(client, scene)
+    stack = behaviour_stack(cls, path)
+    options = CoreOptions(stack, None, rate or cls.rate, backend, record=record, task_frames=True)
+    core = CoreProcess(options).start()
+    try:
+        remote = CoreClient(core.name, "behaviour")
+    except BaseException:
+        core.stop()
+        raise
+    client = CartesianClient(LocalTransport(remote, source="behaviour"))
+    return core, remote, ClientRobot(client, load_problem(stack).scene)
 
 
 def connect(scene: list[dict[str, Any]] | None = None) -> ClientRobot:

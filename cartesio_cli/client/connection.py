@@ -35,13 +35,14 @@ class Link:
         factory: ClientFactory,
         description: str,
         robot: RobotModel | None = None,
-        runner: RealtimeRunner | None = None,
+        runner: Any = None,
         closers: list[Callable[[], Any]] | None = None,
     ) -> None:
         self._factory = factory
         self.description = description
         self.robot = robot
-        self.runner = runner
+        self.runner = runner  # the loop's runner API (timing, status): a thread or a process
+        self.core: Any = None  # the control process this link started, if any
         self._closers = list(closers or [])
 
     def client(self, source: str) -> Any:
@@ -71,18 +72,48 @@ def local_link(
     backend: str = "kinematic",
     play_targets: bool = False,
 ) -> Link:
-    """Build the stack's controller and run it in a :class:`RealtimeRunner` thread.
+    """Start the stack's controller in a control process of its own (it ends with this one)
+    and link to it through shared memory (see ``docs/runtime.md``).
 
     The stack's ``targets:`` (a scripted demo) are skipped unless ``play_targets``: an
     interactive session starts with the robot holding still.
     """
-    from cartesio_cli.runtime.runner import RealtimeRunner
-    from cartesio_cli.session import Session
+    from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
 
-    session = Session.build(stack, robot, rate, backend)
-    if not play_targets:
-        session.loop.schedule = None
-    return runner_link(RealtimeRunner(session.loop), f"{Path(stack).name} ({backend}, local)")
+    options = CoreOptions(Path(stack), None, rate, backend, robot=robot, play_targets=play_targets)
+    core = CoreProcess(options).start()
+    try:
+        link = core_link(core.name, f"{Path(stack).name} ({backend}, control process {core.pid})")
+    except BaseException:
+        core.stop()
+        raise
+    link.on_close(core.stop)
+    link.core = core
+    return link
+
+
+def core_link(name: str, description: str | None = None) -> Link:
+    """A link to the running control process ``name``: one client per face (``source``)."""
+    from cartesio_cli.realtime.remote import CoreClient
+    from cartesio_cli.runtime.client import CartesianClient, LocalTransport
+
+    clients: dict[str, CoreClient] = {}
+
+    def client_for(source: str) -> CoreClient:
+        if source not in clients:
+            clients[source] = CoreClient(name, source)
+        return clients[source]
+
+    def factory(source: str) -> CartesianClient:
+        return CartesianClient(LocalTransport(client_for(source), source=source))
+
+    def close() -> None:
+        for client in clients.values():
+            client.close()
+        clients.clear()
+
+    first = client_for("link")  # fails now, clearly, if there is no such process
+    return Link(factory, description or f"control process {name}", first.loop.robot, first, [close])
 
 
 def runner_link(runner: RealtimeRunner, description: str = "local controller") -> Link:

@@ -35,6 +35,7 @@ from cartesio_cli.control_process.core import ControlCore
 from cartesio_cli.control_process.rt import RealtimeOptions, apply, die_with_parent
 from cartesio_cli.entry import run_app
 from cartesio_cli.robot.source import RobotSource
+from cartesio_cli.runtime.snapshot import task_frames as snapshot_frames
 from cartesio_cli.session import Session
 
 
@@ -54,6 +55,10 @@ def run_core(
     rt_cpu: RtCpuOpt = None,
     rt_priority: RtPriorityOpt = None,
     rt_lock_memory: RtLockOpt = False,
+    task_frames: Annotated[
+        bool,
+        typer.Option("--task-frames", help="Publish the task links' world poses every tick."),
+    ] = False,
     with_parent: Annotated[
         bool, typer.Option("--die-with-parent", help="End when the parent process ends.")
     ] = False,
@@ -65,7 +70,8 @@ def run_core(
     session = Session.build(stack, robot, rate, backend, feedback)
     if not play_targets:
         session.loop.schedule = None  # driven by its clients
-    core = ControlCore(session, name or f"cartesio-{os.getpid()}")
+    frames = snapshot_frames(session.loop) if task_frames else ()
+    core = ControlCore(session, name or f"cartesio-{os.getpid()}", frames=frames)
     if record is not None:
         from cartesio_cli.record.recorder import BagRecording
 

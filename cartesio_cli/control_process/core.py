@@ -95,14 +95,17 @@ class ControlCore:
     """Runs a session's loop at its rate and serves it to client processes (see module doc).
 
     ``name`` is the address clients use; ``slots`` the ring's length (4 s of snapshots at
-    1 kHz by default: a reader may stall that long without losing one).
+    1 kHz by default: a reader may stall that long without losing one); ``frames``: links
+    whose world poses every snapshot carries.
     """
 
-    def __init__(self, session: Session, name: str, slots: int = 4096) -> None:
+    def __init__(
+        self, session: Session, name: str, slots: int = 4096, frames: tuple[str, ...] = ()
+    ) -> None:
         self.session = session
         self.loop = session.loop
         self.name = name
-        self.frames: tuple[str, ...] = ()  # for the recorder part (it asks a runner for them)
+        self.frames = frames  # link poses in every snapshot (the recorder part reads them too)
         self.timing = TimingStats(self.loop.dt, 100_000)
         self.running = False
         self._sinks: list[Callable[[Snapshot], None]] = []
@@ -113,7 +116,7 @@ class ControlCore:
         self._stop = threading.Event()
         self._strings = StringTable(self._new_string)
         self.loop.robot.update(self.loop.q)
-        first = take_snapshot(self.loop, 0.0)
+        first = take_snapshot(self.loop, 0.0, frames)
         layout = layout_for(self.loop, first)
         self.ring = BroadcastRing.create(slots, max(2 * layout.width, 1024))
         self._catalog = Catalog(0, layout.to_dict())
@@ -371,7 +374,7 @@ class ControlCore:
                 ring.status[STATUS["beat_ns"]] = time.monotonic_ns()
                 self._take_commands()
                 loop.tick()
-                self._publish(take_snapshot(loop, loop.last_compute_time, (), start))
+                self._publish(take_snapshot(loop, loop.last_compute_time, self.frames, start))
                 self._send_replies()
                 self._account(start, time.perf_counter() - start)
                 deadline += period

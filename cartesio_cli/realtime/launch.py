@@ -61,6 +61,7 @@ class CoreOptions:
     rt_cpu: int | None = None
     rt_priority: int | None = None
     rt_lock_memory: bool = False
+    task_frames: bool = False
     extra: list[str] = field(default_factory=list)
 
     def arguments(self, name: str) -> list[str]:
@@ -79,6 +80,8 @@ class CoreOptions:
             args += ["--rt-priority", str(self.rt_priority)]
         if self.rt_lock_memory:
             args.append("--rt-lock-memory")
+        if self.task_frames:
+            args.append("--task-frames")
         return args + self.extra
 
 

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ROW, EVENT_PART, EVENT_END = 1, 2, 3
+# Slot kinds. An event over several slots is FIRST, PART..., END; in one slot it is ONLY.
+ROW, EVENT_PART, EVENT_END, EVENT_FIRST, EVENT_ONLY = 1, 2, 3, 4, 5
 SLOT_HEAD = 3  # sequence number, kind, payload length (in float64 words)
 RING_HEAD = 16  # int64 words: see _WRITTEN.. below
 _WRITTEN, _SLOTS, _WIDTH, _STATUS = 0, 1, 2, 4  # status words start at _STATUS
@@ -140,10 +141,19 @@ class BroadcastRing:
         parts = [payload[i : i + capacity] for i in range(0, len(payload), capacity)] or [b""]
         if len(parts) > self.slots // 2:
             return False
+        last = len(parts) - 1
         for k, part in enumerate(parts):
             index = int(self._head[_WRITTEN])
             slot = self._begin(index)
-            slot[1] = EVENT_END if k == len(parts) - 1 else EVENT_PART
+            slot[1] = (
+                EVENT_ONLY
+                if last == 0
+                else EVENT_FIRST
+                if k == 0
+                else EVENT_END
+                if k == last
+                else EVENT_PART
+            )
             slot[2] = len(part)
             slot[SLOT_HEAD:].view(np.uint8)[: len(part)] = np.frombuffer(part, dtype=np.uint8)
             self._commit(index)
@@ -185,7 +195,7 @@ class RingReader:
         self.ring = ring
         self.next = start
         self.lost = 0
-        self._parts: list[bytes] = []
+        self._parts: list[bytes] | None = None  # the event being reassembled, from its FIRST
 
     def poll(self, limit: int = 10_000) -> Iterator[Record]:
         """The records committed since the last poll, oldest first (events reassembled)."""
@@ -198,22 +208,28 @@ class RingReader:
                 skip = written - ring.slots + 1 - self.next
                 self.lost += skip
                 self.next += skip
-                self._parts.clear()
+                self._parts = None
             got = ring.read(self.next)
             index = self.next
             self.next += 1
             if got is None:
                 self.lost += 1
-                self._parts.clear()
+                self._parts = None
                 continue
             kind, payload = got
             if kind == ROW:
                 yield Record(index, row=payload)
+            elif kind == EVENT_ONLY:
+                yield Record(index, data=payload.tobytes())
+            elif kind == EVENT_FIRST:
+                self._parts = [payload.tobytes()]
+            elif self._parts is None:  # the rest of an event whose start was lost: drop it
+                self.lost += 1
             elif kind == EVENT_PART:
                 self._parts.append(payload.tobytes())
             elif kind == EVENT_END:
                 data = b"".join(self._parts) + payload.tobytes()
-                self._parts.clear()
+                self._parts = None
                 yield Record(index, data=data)
 
 

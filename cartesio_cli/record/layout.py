@@ -67,6 +67,7 @@ class Layout:
     sim: bool = False  # measured state and contacts from MuJoCo
     width: int = 0
     version: int = 0
+    frames: list[str] = field(default_factory=list)  # link poses in the row (7 each, world)
 
     # Fixed head: tick, time, compute, wall, controller code, solver-status code.
     HEAD = 6
@@ -89,9 +90,14 @@ class Layout:
         return self.HEAD + self.nq + self.nv + 3
 
     @property
+    def frames_offset(self) -> int:
+        """Start of the frames block: one pose (x, y, z, quaternion) per frame."""
+        return self._tasks_end
+
+    @property
     def sim_offset(self) -> int:
         """Start of the simulation block: q, v, objects (7 each), contacts."""
-        return self._tasks_end
+        return self.frames_offset + 7 * len(self.frames)
 
     @property
     def contacts_offset(self) -> int:
@@ -103,7 +109,7 @@ class Layout:
         for task in self.tasks:
             task.offset = offset
             offset += task.size
-        width = self._tasks_end
+        width = self.sim_offset
         if self.sim:
             width = self.contacts_offset + 1 + 5 * MAX_CONTACT_PAIRS
         return width
@@ -177,6 +183,7 @@ def layout_for(loop: Any, snapshot: Snapshot, sim: Any | None = None, version: i
         objects=objects,
         sim=sim is not None,
         version=version,
+        frames=list(snapshot.frames),
     )
 
 
@@ -196,6 +203,8 @@ class RowEncoder:
         """Whether the snapshot still has this layout's tasks and sizes."""
         lay = self.layout
         if snapshot.q.size != lay.nq or list(snapshot.tasks) != self._names:
+            return False
+        if list(snapshot.frames) != lay.frames:
             return False
         return all(
             t.error.size == rows
@@ -241,6 +250,10 @@ class RowEncoder:
                 o += 20
             if joints:
                 row[o : o + joints] = list(task.posture_reference.values())  # type: ignore[union-attr]
+        o = lay.frames_offset
+        for name in lay.frames:
+            row[o : o + 7] = to_xyzquat(snapshot.frames[name])
+            o += 7
         if self.sim is not None:
             self._encode_sim(row)
 
@@ -324,5 +337,11 @@ class RowDecoder:
             tasks=tasks,
             solver_status=text(row[5]),
             compute_time=float(row[2]),
+            frames={
+                name: pin.XYZQUATToSE3(row[f : f + 7])
+                for name, f in zip(
+                    lay.frames, range(lay.frames_offset, lay.sim_offset, 7), strict=True
+                )
+            },
             started=float(row[3]),
         )

@@ -286,6 +286,8 @@ class Recorder:
 
     def on_command(self, time_: float, command: Command, error: str | None) -> None:
         """Command listener of the loop (called on the control thread when applied)."""
+        if command.method == "record_transition" and command.task is None:
+            return  # recorded as the transition it announces (record_transition)
         tick = int(self.loop.ticks) if self.loop is not None else 0
         self._event(
             {
@@ -378,6 +380,7 @@ class BagRecording:
         frames: tuple[str, ...] = runner.frames if runner is not None else ()
         recorder.start(loop, frames, simulation_of(session.backend), record_first=runner is None)
         loop.command_listeners.append(recorder.on_command)
+        loop.transition_listeners.append(recorder.record_transition)
         if runner is not None:
             runner.add_sink(recorder.record_snapshot)  # on the loop thread: a shared-memory copy
         else:

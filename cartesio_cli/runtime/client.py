@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from concurrent.futures import Future
 from typing import Any, Protocol
 
 import numpy as np
@@ -18,7 +19,6 @@ import pinocchio as pin
 
 from cartesio_cli.errors import CartesioError, unknown_name_error
 from cartesio_cli.runtime.commands import Command, pose_to_dict
-from cartesio_cli.runtime.runner import RealtimeRunner
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
 from cartesio_cli.stack.registry import Reference
 
@@ -39,10 +39,26 @@ class Transport(Protocol):
         ...
 
 
-class LocalTransport:
-    """A client of a :class:`RealtimeRunner` in this process."""
+class LoopRunner(Protocol):
+    """The runner API a :class:`LocalTransport` needs: a :class:`RealtimeRunner` (the loop in
+    a thread) or a :class:`~cartesio_cli.realtime.remote.CoreClient` (in a control process)."""
 
-    def __init__(self, runner: RealtimeRunner, source: str = "api") -> None:
+    error: BaseException | None
+    latest: Snapshot | None
+
+    def submit(self, command: Command) -> Future[Any]:
+        """Queue a command; the future completes when the loop applied it."""
+        ...
+
+    def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
+        """The first snapshot of tick >= ``tick`` (None on timeout)."""
+        ...
+
+
+class LocalTransport:
+    """A client of a loop runner (:class:`LoopRunner`): a thread or a control process."""
+
+    def __init__(self, runner: LoopRunner, source: str = "api") -> None:
         self.runner = runner
         self.source = source
 

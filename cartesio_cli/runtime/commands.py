@@ -137,6 +137,8 @@ GLOBAL_METHODS: dict[str, dict[str, Arg]] = {
     # stack: a stack file path (default: the running controller's stack)
     "load_controller": {"name": _NAME, "stack": _optional(lambda v, w: rules.name(v, w, 4096))},
     "set_module": {"name": _NAME, "enabled": _BOOL},
+    # A behaviour's state machine changed state (for the recording; the robot is untouched).
+    "record_transition": {"machine": _NAME, "source": _NAME, "target": _NAME, "event": _NAME},
 }
 
 

@@ -87,6 +87,8 @@ class ControlLoop:
         self.commands = CommandQueue()
         # Called with (time, command, error message or None) for every applied command.
         self.command_listeners: list[Callable[[float, Command, str | None], None]] = []
+        # Called with (time, machine=, source=, target=, event=) by a record_transition command.
+        self.transition_listeners: list[Callable[..., None]] = []
         self.last_compute_time = 0.0
         self.modules: list[FeedbackModule] = []  # run between reading the robot and solving
         self.faults = FaultLog()
@@ -181,6 +183,10 @@ class ControlLoop:
                 return self.controller.reset()
             if command.method == "set_module":
                 return self.module(str(args["name"])).set_enabled(bool(args["enabled"]))
+            if command.method == "record_transition":
+                for listener in self.transition_listeners:
+                    listener(self.time, **args)
+                return None
             return self.load_controller(str(args["name"]), args.get("stack")).name
         handle = self.controller.get_task(command.task)
         method = getattr(handle, command.method, None)

@@ -1,0 +1,98 @@
+"""The ROS 2 bridge is a client of the control process like any other: killing it (``kill -9``)
+neither stops nor slows the loop, and a bridge started again serves the same running loop.
+Three processes: the control process, the bridge, and this one (the ROS 2 client)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import yaml
+from ros_harness import PANDA_STACK, connected, home, ros_env, use_ros_env, wait_for
+
+from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
+from cartesio_cli.realtime.remote import CoreClient
+
+DOMAIN_ID = 1 + (os.getpid() + 37) % 100
+
+
+@contextmanager
+def bridge(folder: Path, core: str) -> Iterator[subprocess.Popen[str]]:
+    """``python -m cartesio_cli.ros.server --attach CORE``, until it says it serves."""
+    command = [sys.executable, "-m", "cartesio_cli.ros.server", "--attach", core]
+    command += ["--domain-id", str(DOMAIN_ID)]
+    process = subprocess.Popen(
+        command,
+        env=ros_env(folder / "log", DOMAIN_ID),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    ready = threading.Event()
+    lines: list[str] = []
+
+    def read() -> None:
+        assert process.stdout is not None
+        for line in process.stdout:
+            lines.append(line)
+            if "server ready" in line:
+                ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        assert ready.wait(90), "the bridge did not start:\n" + "".join(lines)
+        assert f"control process {core}" in "".join(lines)
+        yield process
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10)
+
+
+def _rate(observer: CoreClient, seconds: float) -> float:
+    first, start = observer.status("ticks"), time.monotonic()
+    time.sleep(seconds)
+    return (observer.status("ticks") - first) / (time.monotonic() - start)
+
+
+def _move(client: object, dz: float) -> np.ndarray:
+    hand = home(client)  # type: ignore[arg-type]
+    pose = hand.get_current_pose()
+    pose.translation = pose.translation + np.array([0.0, 0.0, dz])
+    hand.set_pose_reference(pose)
+    assert hand.wait_reach(10.0)
+    return np.asarray(pose.translation)
+
+
+def test_a_killed_bridge_leaves_the_loop_running_and_a_new_one_serves_it(tmp_path: Path) -> None:
+    use_ros_env(tmp_path, DOMAIN_ID)
+    stack = tmp_path / "stack.yaml"
+    stack.write_text(yaml.safe_dump(PANDA_STACK))
+    core = CoreProcess(CoreOptions(stack, name=f"bridge-test-{os.getpid()}")).start()
+    try:
+        with CoreClient(core.name, "observer") as observer:
+            with bridge(tmp_path, core.name) as first, connected(DOMAIN_ID) as client:
+                target = _move(client, -0.03)
+                before = _rate(observer, 1.0)
+                first.send_signal(signal.SIGKILL)
+                first.wait(10)
+                during = _rate(observer, 1.0)
+                assert during > 0.9 * before, f"{during:.0f} ticks/s after the kill ({before:.0f})"
+                assert wait_for(lambda: observer.status("clients") == 1, 5.0)  # it let go
+                hand_now = observer.latest.tasks["Hand"].pose.translation
+                np.testing.assert_allclose(hand_now, target, atol=1e-3)  # it held its reference
+                with bridge(tmp_path, core.name):
+                    # The same client, the same running loop, through the new bridge.
+                    moved = _move(client, 0.03)
+            assert observer.latest.tick > 3000
+            np.testing.assert_allclose(moved, target + [0.0, 0.0, 0.03], atol=1e-9)
+    finally:
+        assert core.stop() == 0
