@@ -101,11 +101,12 @@ def flood(rate: float, duration: float, kind: str) -> None:
 
 
 # ---------------------------------------------------------------------- baseline process
-def bare(duration: float, folder: Path) -> dict[str, Any]:
-    """The control process alone (no client, no ROS): the machine's own jitter."""
+def bare(duration: float, folder: Path, rt: list[str]) -> dict[str, Any]:
+    """The control process alone (no client, no ROS; real-time options ``rt``): the
+    machine's own jitter."""
     stack = folder / "bench_ros.yaml"
     stack.write_text(yaml.safe_dump(STACK))
-    command = [sys.executable, "-m", "cartesio_cli.control_process", str(stack)]
+    command = [sys.executable, "-m", "cartesio_cli.control_process", str(stack), *rt]
     command += ["--name", f"bench-bare-{os.getpid()}", "--duration", f"{duration:g}"]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
     lines = [line for line in done.stdout.splitlines() if line.startswith("timing: ")]
@@ -370,6 +371,13 @@ def main() -> None:
     parser.add_argument(
         "--threaded", action="store_true", help="also run the single-process server (reference)"
     )
+    parser.add_argument(
+        "--rt-priority", type=int, help="SCHED_FIFO priority of the control process (1-99)"
+    )
+    parser.add_argument("--rt-cpu", type=int, help="pin the control process to this CPU")
+    parser.add_argument(
+        "--scenarios", nargs="+", help="only these (quiet, flood, record, threaded_...)"
+    )
     args = parser.parse_args()
     if args.flood_only:
         signal.signal(signal.SIGINT, lambda *_: STOP.set())
@@ -380,24 +388,29 @@ def main() -> None:
     missing = ros_available()
     if missing:
         sys.exit(f"ROS 2 is not available: {missing}")
+    rt = [] if args.rt_priority is None else ["--rt-priority", str(args.rt_priority)]
+    rt += [] if args.rt_cpu is None else ["--rt-cpu", str(args.rt_cpu)]
     results: dict[str, Any] = {
         "machine": {"cpus": os.cpu_count(), "load": os.getloadavg()},
         "flood_kind": args.flood,
+        "control_process": rt,
     }
     with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
         folder = Path(tmp)
         print("baseline (the control process alone)...", file=sys.stderr, flush=True)
-        results["baseline"] = bare(10.0, folder)
+        results["baseline"] = bare(10.0, folder, rt)
         scenarios = [
-            ("quiet", 0.0, []),
-            ("flood", args.flood_rate, []),
-            ("record", args.flood_rate, ["--record", str(folder / "bag")]),
+            ("quiet", 0.0, rt),
+            ("flood", args.flood_rate, rt),
+            ("record", args.flood_rate, [*rt, "--record", str(folder / "bag")]),
         ]
         if args.threaded:
             scenarios += [
                 ("threaded_quiet", 0.0, ["--threaded"]),
                 ("threaded_flood", args.flood_rate, ["--threaded"]),
             ]
+        if args.scenarios:
+            scenarios = [s for s in scenarios if s[0] in args.scenarios]
         for name, rate, options in scenarios:
             print(f"scenario {name}...", file=sys.stderr, flush=True)
             results[name] = scenario(name, args.samples, rate, folder, args.flood, options)

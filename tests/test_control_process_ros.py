@@ -18,10 +18,12 @@ import numpy as np
 import yaml
 from ros_harness import PANDA_STACK, connected, home, ros_env, use_ros_env, wait_for
 
+from cartesio_cli.errors import CartesioError
 from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
 from cartesio_cli.realtime.remote import CoreClient
 
 DOMAIN_ID = 1 + (os.getpid() + 37) % 100
+LEASE = 40.0  # s: how long DDS may keep a dead participant's endpoints matched
 
 
 @contextmanager
@@ -90,8 +92,16 @@ def test_a_killed_bridge_leaves_the_loop_running_and_a_new_one_serves_it(tmp_pat
                 hand_now = observer.latest.tasks["Hand"].pose.translation
                 np.testing.assert_allclose(hand_now, target, atol=1e-3)  # it held its reference
                 with bridge(tmp_path, core.name):
-                    # The same client, the same running loop, through the new bridge.
-                    moved = _move(client, 0.03)
+                    # The same client, the same running loop, through the new bridge: DDS
+                    # answers this client's calls again once it drops the dead bridge's
+                    # participant (its lease, ~10 s with Fast DDS's defaults).
+                    deadline = time.monotonic() + LEASE
+                    while True:
+                        try:
+                            moved = _move(client, 0.03)
+                            break
+                        except CartesioError:
+                            assert time.monotonic() < deadline, "the new bridge never answered"
             assert observer.latest.tick > 3000
             np.testing.assert_allclose(moved, target + [0.0, 0.0, 0.03], atol=1e-9)
     finally:

@@ -132,7 +132,9 @@ def _timing(core: Any, remote: Any) -> None:
             f"{t['jitter_p99'] * 1e3:.3f} ms); "
             f"{t['overruns']} ticks longer than the period "
             f"({100.0 * t['overruns'] / max(1, t['ticks']):.2f} %); compute p50 "
-            f"{t['compute_p50'] * 1e3:.3f} ms, p99 {t['compute_p99'] * 1e3:.3f} ms"
+            f"{t['compute_p50'] * 1e3:.3f} ms, p99 {t['compute_p99'] * 1e3:.3f} ms; whole tick "
+            f"(with a simulator's step) p50 {t.get('tick_p50', 0) * 1e3:.3f} ms, p99 "
+            f"{t.get('tick_p99', 0) * 1e3:.3f} ms"
         )
     elif remote.error is not None:
         console.print(f"[bold red]the control loop stopped:[/] {remote.error}")

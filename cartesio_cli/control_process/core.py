@@ -12,6 +12,7 @@ commands (``load_controller`` reading a stack file) off the loop.
 from __future__ import annotations
 
 import collections
+import contextlib
 import gc
 import json
 import os
@@ -22,6 +23,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -78,14 +80,18 @@ def _stream(command: Command) -> tuple[str, str] | None:
     return None
 
 
+def _absolute(path: str | Path | None) -> str:
+    return str(Path(path).resolve()) if path else ""
+
+
 def robot_description(session: Session) -> dict[str, Any]:
     """How a client builds the same robot model: the robot file, or the URDF flags."""
     config = session.robot.config
     if config.source is not None:
-        return {"robot_file": str(config.source)}
+        return {"robot_file": str(Path(config.source).resolve())}
     return {
-        "urdf": str(config.urdf),
-        "srdf": str(config.srdf) if config.srdf else None,
+        "urdf": str(Path(config.urdf).resolve()),
+        "srdf": str(Path(config.srdf).resolve()) if config.srdf else None,
         "floating_base": config.floating_base,
         "home": config.home,
     }
@@ -221,7 +227,7 @@ class ControlCore:
                 "name": self.name,
                 "pid": os.getpid(),
                 "dt": self.loop.dt,
-                "stack": str(self.session.problem.source or ""),
+                "stack": _absolute(self.session.problem.source),
                 "robot": robot_description(self.session),
                 "joint_names": list(self.loop.robot.joint_names),
                 "start": max(written, catalog.start),
@@ -335,6 +341,13 @@ class ControlCore:
                 message = error.format() if isinstance(error, CartesioError) else str(error)
                 self._refuse(client, request, message)
 
+    def _wake_clients(self) -> None:
+        """One byte on each client's socket: its reader sleeps in ``recv`` until a tick has
+        published (no polling); a client that does not read only loses wake-ups."""
+        for client in self._clients:
+            with contextlib.suppress(OSError):  # a full buffer, or gone: never wait for it
+                client.sock.send(b"\x01", socket.MSG_DONTWAIT)
+
     def _account(self, start: float, busy: float) -> None:
         loop, status = self.loop, self.ring.status
         if loop.faults.count != status[STATUS["faults"]]:
@@ -376,6 +389,7 @@ class ControlCore:
                 loop.tick()
                 self._publish(take_snapshot(loop, loop.last_compute_time, self.frames, start))
                 self._send_replies()
+                self._wake_clients()
                 self._account(start, time.perf_counter() - start)
                 deadline += period
                 remaining = deadline - time.perf_counter()

@@ -5,8 +5,9 @@ code whether the loop is a thread of theirs or another process.
 One reader thread follows the broadcast ring: it decodes each snapshot row into a
 :class:`~cartesio_cli.runtime.snapshot.Snapshot` (for :attr:`CoreClient.latest`, the
 subscribers and :meth:`CoreClient.wait_for_tick`), completes the futures of this client's
-commands from their replies, and watches the socket: when the control process ends, for any
-reason, :attr:`CoreClient.error` says so within :data:`LIVENESS_CHECK` seconds.
+commands from their replies, and watches the socket: the loop sends a byte on it after each
+tick (the reader sleeps in ``recv`` until then: no polling), and when the control process
+ends, for any reason, the socket closes and :attr:`CoreClient.error` says so at once.
 """
 
 from __future__ import annotations
@@ -36,8 +37,7 @@ from cartesio_cli.runtime.snapshot import Snapshot
 if TYPE_CHECKING:
     from cartesio_cli.robot.model import RobotModel
 
-LIVENESS_CHECK = 0.02  # s between looks at the socket
-IDLE_POLL = 0.0003  # s the reader sleeps when the ring has nothing new
+LIVENESS_CHECK = 0.02  # s the reader waits for a tick's signal before it looks again
 
 
 @dataclass(frozen=True)
@@ -130,7 +130,7 @@ class CoreClient:
             raise CartesioError(
                 f"no control process named '{name}' answers on this host ({exc})"
             ) from None
-        self._sock.setblocking(False)
+        self._sock.settimeout(LIVENESS_CHECK)
         self.ring = BroadcastRing(Segment.from_fd(fds[0]))
         self.id = int(welcome["client"])
         self.pid = int(welcome["pid"])
@@ -250,22 +250,14 @@ class CoreClient:
 
     # ------------------------------------------------------------------ reader thread
     def _follow(self) -> None:
-        next_check = 0.0
         try:
             while not self._stop.is_set():
-                got = False
-                for record in self._reader.poll(256):
-                    got = True
+                self._wait_for_tick_signal()
+                for record in self._reader.poll(self.ring.slots):
                     if record.row is not None:
                         self._on_row(record.index, record.row)
                     elif record.data is not None:
                         self._on_event(record.data)
-                now = time.monotonic()
-                if now >= next_check:
-                    next_check = now + LIVENESS_CHECK
-                    self._check_alive()
-                if not got:
-                    time.sleep(IDLE_POLL)
         except BaseException as exc:  # the loop's end (or a bug here): every waiter hears it
             self.error = exc
         finally:
@@ -273,10 +265,12 @@ class CoreClient:
                 self._published.notify_all()
             self._fail_pending(f"the control loop stopped: {self.error}")
 
-    def _check_alive(self) -> None:
+    def _wait_for_tick_signal(self) -> None:
+        """Sleep until the loop says it published (one byte per tick on the socket), at most
+        :data:`LIVENESS_CHECK` s; raise when the socket says the control process is gone."""
         try:
-            data = self._sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)
-        except BlockingIOError:
+            data = self._sock.recv(4096)
+        except TimeoutError:
             return
         except OSError as exc:
             raise ConnectionError(f"control process '{self.name}' is gone ({exc})") from None

@@ -19,13 +19,12 @@ seen in program order (total store order); NumPy writes each counter with one su
 
 from __future__ import annotations
 
-import contextlib
-import mmap
-import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+
+from cartesio_cli.memfd import Segment
 
 # Slot kinds. An event over several slots is FIRST, PART..., END; in one slot it is ONLY.
 ROW, EVENT_PART, EVENT_END, EVENT_FIRST, EVENT_ONLY = 1, 2, 3, 4, 5
@@ -33,35 +32,6 @@ SLOT_HEAD = 3  # sequence number, kind, payload length (in float64 words)
 RING_HEAD = 16  # int64 words: see _WRITTEN.. below
 _WRITTEN, _SLOTS, _WIDTH, _STATUS = 0, 1, 2, 4  # status words start at _STATUS
 STATUS_WORDS = RING_HEAD - _STATUS
-
-
-class Segment:
-    """A shared-memory file mapped into this process (created here, or received as an fd)."""
-
-    def __init__(self, fd: int, size: int) -> None:
-        self.fd = fd
-        self.size = size
-        self.map = mmap.mmap(fd, size)
-
-    @classmethod
-    def create(cls, size: int, name: str = "cartesio") -> Segment:
-        """A new anonymous segment of ``size`` bytes (zeroed)."""
-        fd = os.memfd_create(name, os.MFD_CLOEXEC)
-        os.ftruncate(fd, size)
-        return cls(fd, size)
-
-    @classmethod
-    def from_fd(cls, fd: int) -> Segment:
-        """Map a segment received from another process (this process now owns ``fd``)."""
-        return cls(fd, os.fstat(fd).st_size)
-
-    def close(self) -> None:
-        """Unmap and close (views into the map must be dropped first)."""
-        with contextlib.suppress(BufferError):  # a NumPy view is alive: the map goes with it
-            self.map.close()
-        if self.fd >= 0:
-            os.close(self.fd)
-            self.fd = -1
 
 
 @dataclass

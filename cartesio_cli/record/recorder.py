@@ -128,7 +128,7 @@ class Recorder:
         tf_every = max(1, int(round(1.0 / (loop.dt * self.tf_rate)))) if self.tf_rate > 0 else 0
         config = {
             "path": str(self.path.resolve()),
-            "ring": str(self._ring.path),
+            "ring_fd": self._ring.fd,
             "storage": self.storage,
             "compression": self.compression,
             "flush_interval": self.flush_interval,
@@ -141,17 +141,19 @@ class Recorder:
             "description": viewer_urdf(loop.robot.config.urdf, local_meshes=False),
         }
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        os.set_inheritable(self._ring.fd, True)
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "cartesio_cli.record.writer"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             start_new_session=True,  # Ctrl-C reaches us, not the writer: we close it
+            pass_fds=(self._ring.fd,),
         )
+        os.set_inheritable(self._ring.fd, False)
         assert self._proc.stdin is not None and self._proc.stdout is not None
         self._proc.stdin.write((json.dumps(config) + "\n").encode())
         self._proc.stdin.flush()
         answer = self._proc.stdout.readline().decode().strip()
-        os.unlink(self._ring.path)  # both sides have it mapped; nothing to clean up later
         if answer != "ready":
             self._proc.wait(5)
             raise CartesioError(f"the bag writer did not start (got {answer!r})", file=self.path)

@@ -1,4 +1,5 @@
-"""A single-reader ring of fixed-size slots in shared memory (a memory-mapped file).
+"""A single-reader ring of fixed-size slots in anonymous shared memory
+(:class:`~cartesio_cli.memfd.Segment`: nothing in ``/dev/shm``, nothing left after a crash).
 
 The control side writes rows and small events into slots without a system call or a lock
 held across I/O; the writer process reads them. A full ring never blocks a real-time
@@ -10,53 +11,52 @@ Slot: kind, payload length, payload (a row of float64, or event bytes split over
 
 from __future__ import annotations
 
-import os
-import tempfile
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
+
+from cartesio_cli.memfd import Segment
 
 HEADER_WORDS = 8
 ROW, EVENT_PART, EVENT_END = 1.0, 2.0, 3.0
 _WRITE, _READ, _DROPPED, _SLOTS, _WIDTH = range(5)
 
 
-def _shm_dir() -> str | None:
-    return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
-
-
 class Ring:
     """The mapped ring; :meth:`create` on the control side, :meth:`attach` in the writer."""
 
-    def __init__(self, path: Path, mode: str, slots: int = 0, width: int = 0) -> None:
-        self.path = path
-        if mode == "w+":
-            words = HEADER_WORDS + slots * width
-            self._map = np.memmap(path, dtype=np.float64, mode="w+", shape=(words,))
-            self._head = self._map[:HEADER_WORDS].view(np.int64)
+    def __init__(self, segment: Segment, slots: int = 0, width: int = 0) -> None:
+        self.segment = segment
+        words = segment.size // 8
+        self._map = np.frombuffer(segment.map, dtype=np.float64, count=words)
+        self._head = self._map[:HEADER_WORDS].view(np.int64)
+        if slots:
             self._head[:] = 0
             self._head[_SLOTS], self._head[_WIDTH] = slots, width
-        else:
-            self._map = np.memmap(path, dtype=np.float64, mode="r+")
-            self._head = self._map[:HEADER_WORDS].view(np.int64)
         self.slots = int(self._head[_SLOTS])
         self.width = int(self._head[_WIDTH])
-        self._data = self._map[HEADER_WORDS:].reshape(self.slots, self.width)
+        self._data = self._map[HEADER_WORDS : HEADER_WORDS + self.slots * self.width].reshape(
+            self.slots, self.width
+        )
         self._lock = threading.Lock()
 
     @classmethod
     def create(cls, slots: int, width: int) -> Ring:
-        """A new ring in ``/dev/shm`` (or the temp dir); unlink :attr:`path` once attached."""
-        fd, name = tempfile.mkstemp(prefix="cartesio-ring-", dir=_shm_dir())
-        os.close(fd)
-        return cls(Path(name), "w+", slots, width)
+        """A new ring; give :attr:`fd` to the writer process (``pass_fds``)."""
+        return cls(
+            Segment.create(8 * (HEADER_WORDS + slots * width), "cartesio-record"), slots, width
+        )
 
     @classmethod
-    def attach(cls, path: Path) -> Ring:
-        """Map an existing ring."""
-        return cls(path, "r+")
+    def attach(cls, fd: int) -> Ring:
+        """Map the ring whose descriptor this process inherited."""
+        return cls(Segment.from_fd(fd))
+
+    @property
+    def fd(self) -> int:
+        """The segment's file descriptor."""
+        return self.segment.fd
 
     # ------------------------------------------------------------------ counters
     @property

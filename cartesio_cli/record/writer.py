@@ -323,7 +323,7 @@ def main() -> None:
     stdin = _Stdin()
     config = json.loads(stdin.line(None) or "{}")
     lower_priority(int(config.get("nice", 0)))
-    ring = Ring.attach(Path(config["ring"]))
+    ring = Ring.attach(int(config["ring_fd"]))
     bag = BagWriter(config)
     print("ready", flush=True)
     stopping = False

@@ -102,6 +102,7 @@ class SnapshotPublisher:
         self._heartbeat_period = 1.0 / rates.heartbeat
         self._next_heartbeat = 0.0
         self.published = 0
+        self.skipped = 0  # snapshots passed over because a newer one was waiting
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._solution_msg = JointState()
@@ -158,6 +159,12 @@ class SnapshotPublisher:
             except queue.Empty:
                 self._drain_errors()
                 continue
+            while True:  # behind: the newest snapshot (fresh beats complete; the bag has all)
+                try:
+                    snapshot = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                self.skipped += 1
             try:
                 self.publish(snapshot)
             except Exception as exc:  # never let one bad message end the output thread

@@ -38,6 +38,9 @@ class TimingSummary:
     compute_p99: float
     compute_max: float
     overruns: int
+    # The whole tick: compute, a simulator's step, the snapshot and its publication.
+    tick_p50: float = 0.0
+    tick_p99: float = 0.0
 
 
 class TimingStats:
@@ -56,6 +59,7 @@ class TimingStats:
         self.window = window
         self._periods = np.full(window, np.nan)
         self._computes = np.full(window, np.nan)
+        self._busy = np.full(window, np.nan)
         self.overruns = 0
         self.ticks = 0
         self._last_start: float | None = None
@@ -66,9 +70,11 @@ class TimingStats:
         i = self.ticks % self.window
         self._periods[i] = np.nan if self._last_start is None else start - self._last_start
         self._computes[i] = compute
+        whole = compute if busy is None else busy
+        self._busy[i] = whole
         self._last_start = start
         self.ticks += 1
-        if (compute if busy is None else busy) > self.period:
+        if whole > self.period:
             self.overruns += 1
 
     def gap(self) -> None:
@@ -90,6 +96,11 @@ class TimingStats:
         """Recorded compute times (s), oldest first (a copy)."""
         return self._ordered(self._computes)
 
+    @property
+    def busy(self) -> np.ndarray:
+        """Recorded whole-tick times (s), oldest first (a copy)."""
+        return self._ordered(self._busy)
+
     def describe(self) -> str:
         """One line: period and jitter, overruns, compute percentiles (ms)."""
         t = self.summary()
@@ -104,11 +115,13 @@ class TimingStats:
 
     def summary(self) -> TimingSummary:
         """Jitter (RMS and p99 of |period − nominal|) and compute-time percentiles."""
-        periods, computes = self.periods, self.computes
+        periods, computes, busy = self.periods, self.computes, self.busy
         if periods.size == 0:
             periods = np.full(1, self.period)
         if computes.size == 0:
             computes = np.zeros(1)
+        if busy.size == 0:
+            busy = np.zeros(1)
         deviation = np.abs(periods - self.period)
         return TimingSummary(
             ticks=self.ticks,
@@ -120,6 +133,8 @@ class TimingStats:
             compute_p99=float(np.percentile(computes, 99)),
             compute_max=float(computes.max()),
             overruns=self.overruns,
+            tick_p50=float(np.percentile(busy, 50)),
+            tick_p99=float(np.percentile(busy, 99)),
         )
 
 

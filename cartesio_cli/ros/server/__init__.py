@@ -237,10 +237,10 @@ def serve(
     if prepare is not None:
         prepare(server)
     # A thread waiting for the GIL gets it after at most the switch interval (5 ms by
-    # default): far too long for a 1 kHz loop sharing the process with the ROS threads.
+    # default): far too long for a 1 kHz loop sharing the process with the ROS threads, and
+    # for a bridge whose reader, executors and publisher pass each reference along in turn.
     switch = sys.getswitchinterval()
-    if server.owns_loop:
-        sys.setswitchinterval(min(switch, server.runner.loop.dt / 5))
+    sys.setswitchinterval(min(switch, server.runner.loop.dt / 5))
     try:
         server.start()
         if on_ready is not None:
