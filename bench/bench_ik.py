@@ -15,7 +15,9 @@ libraries share one convention, so the gains map one to one: cartesio solves
 with ``Δq = v dt`` and their error sign; the same problem with ``α = λ`` and ``c = √w``.
 Joint limits use pink's default gain (0.5) everywhere and velocity limits the URDF values.
 
-Run:  .venv/bin/python bench/bench_ik.py [--ticks 2000] [--json out.json] [--profile]
+Run:  .venv/bin/python bench/bench_ik.py [--ticks 2000] [--json out.json] [--profile] [--stacks]
+
+``--stacks`` adds the compute time of every shipped stack's 1 kHz control tick (median, p99).
 """
 
 from __future__ import annotations
@@ -655,13 +657,79 @@ def profile_cartesio(setup: Setup, ticks: int, console: Console) -> None:
     console.print(out.getvalue(), markup=False, highlight=False)
 
 
+# --------------------------------------------------------------------------- shipped stacks
+
+#: Shipped stacks run by another controller than ``ik`` (the behaviour that uses them loads it).
+STACK_CONTROLLERS = {"centauro_wheeled": "wheeled"}
+COMPUTE_BUDGET_MS = 0.5  # per 1 kHz tick
+
+
+def time_stacks(ticks: int) -> list[dict[str, Any]]:
+    """Compute time of every shipped stack's control tick, at 1 kHz on the kinematic backend.
+
+    What :class:`~cartesio_cli.runtime.loop.ControlLoop` times as ``last_compute_time``
+    (commands, model update, references, solve, integration), with the stack's own targets,
+    after a 300-tick warm-up; the cyclic garbage collector is paused as above.
+    """
+    from cartesio_cli.session import Session
+    from cartesio_cli.stack import load_problem
+
+    rows = []
+    for path in sorted((ROOT / "stacks").glob("*.yaml")):
+        session = Session.build(load_problem(path))
+        loop = session.loop
+        controller = STACK_CONTROLLERS.get(path.stem, "ik")
+        if controller != "ik":
+            loop.load_controller(controller)
+        for _ in range(300):
+            loop.tick()
+        times = np.empty(ticks)
+        gc.collect()
+        gc.disable()
+        try:
+            for i in range(ticks):
+                loop.tick()
+                times[i] = loop.last_compute_time
+        finally:
+            gc.enable()
+        session.close()
+        times *= 1e3
+        rows.append(
+            {
+                "stack": path.stem,
+                "controller": controller,
+                "median_ms": float(np.median(times)),
+                "p99_ms": float(np.percentile(times, 99)),
+                "max_ms": float(times.max()),
+                "over_budget": float(np.mean(times > COMPUTE_BUDGET_MS)),
+            }
+        )
+    return rows
+
+
+def print_stacks(rows: list[dict[str, Any]], console: Console) -> None:
+    table = Table(title="Shipped stacks: compute per 1 kHz tick (kinematic backend)")
+    for column in ("stack", "controller", "median ms", "p99 ms", "max ms"):
+        table.add_column(column, justify="left" if column in ("stack", "controller") else "right")
+    table.add_column(f"ticks > {COMPUTE_BUDGET_MS:g} ms", justify="right")
+    for r in rows:
+        table.add_row(
+            r["stack"], r["controller"], f"{r['median_ms']:.3f}", f"{r['p99_ms']:.3f}",
+            f"{r['max_ms']:.2f}", f"{100 * r['over_budget']:.1f}%",
+        )  # fmt: skip
+    console.print(table)
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ticks", type=int, default=2000, help="timed ticks per run (>= 2000)")
     parser.add_argument("--block", type=int, default=100, help="ticks per interleaved block")
     parser.add_argument("--json", type=Path, help="write the results to this file")
-    parser.add_argument("--problems", nargs="+", default=list(PROBLEMS), choices=list(PROBLEMS))
+    parser.add_argument("--problems", nargs="*", default=list(PROBLEMS), choices=list(PROBLEMS))
     parser.add_argument("--profile", action="store_true", help="cProfile cartesio on CENTAURO")
+    parser.add_argument(
+        "--stacks", action="store_true", help="also time every shipped stack's control tick"
+    )
     return parser.parse_args(argv)
 
 
@@ -679,10 +747,18 @@ def main(argv: Sequence[str] | None = None) -> None:
         with native_output_captured(chatter):
             results += measure(setup, VARIANTS, args.ticks, args.block)
     set_ratios(results)
-    print_table(results, console)
+    if results:
+        print_table(results, console)
     summarise_output(chatter, console)
+    stacks: list[dict[str, Any]] = []
+    if args.stacks:
+        console.log(f"shipped stacks: {args.ticks} ticks each")
+        stacks = time_stacks(args.ticks)
+        print_stacks(stacks, console)
     if args.json:
-        report = {"meta": metadata(args), "results": [asdict(r) for r in results]}
+        report: dict[str, Any] = {"meta": metadata(args), "results": [asdict(r) for r in results]}
+        if stacks:
+            report["stacks"] = stacks
         args.json.write_text(json.dumps(report, indent=2))
     if args.profile:
         profile_cartesio(make_setup(_centauro()), 500, console)

@@ -25,6 +25,8 @@ from cartesio_cli.cli_options import (
     RateOpt,
     RecordOpt,
     RosOpt,
+    RtCpuOpt,
+    RtPriorityOpt,
     SnapshotOpt,
     StackArg,
     StackDirOpt,
@@ -235,9 +237,15 @@ def run(
     record: RecordOpt = None,
     no_record: NoRecordOpt = False,
     bag_storage: BagStorageOpt = "mcap",
+    rt_cpu: RtCpuOpt = None,
+    rt_priority: RtPriorityOpt = None,
     robot: RobotSource | None = None,
 ) -> None:
-    """Run the stack's controller on a backend, record it, and print a summary."""
+    """Run the stack's controller on a backend, record it, and print a summary.
+
+    With --ros or --web the loop runs in a control process of its own (docs/runtime.md);
+    --rt-cpu and --rt-priority are its real-time settings.
+    """
     exclusive(record=record, no_record=no_record)
     exclusive(ros=ros, web=web)
     stack_dirs = stack_folders(stack_dir)
@@ -264,8 +272,9 @@ def run(
         config = ServerConfig(domain_id=domain_id, subnet=subnet, stack_dirs=stack_dirs)
         session.close()  # built to check the stack and print it: the loop runs in its process
         core = CoreOptions(
-            stack, None, rate, backend, feedback, robot, record=bag, bag_storage=bag_storage
-        )
+            stack, None, rate, backend, feedback, robot, record=bag, bag_storage=bag_storage,
+            rt_cpu=rt_cpu, rt_priority=rt_priority,
+        )  # fmt: skip
         _serve_ros(core, config, duration)
         return
     duration = 5.0 if duration is None else duration
@@ -274,8 +283,9 @@ def run(
 
         session.close()  # built to check the stack and print it: the loop runs in its process
         core = CoreOptions(
-            stack, None, rate, backend, feedback, robot, True, record=bag, bag_storage=bag_storage
-        )
+            stack, None, rate, backend, feedback, robot, True, record=bag, bag_storage=bag_storage,
+            rt_cpu=rt_cpu, rt_priority=rt_priority,
+        )  # fmt: skip
         _run_with_web(core, web_host, web_port, duration)
         return
     if bag is not None:

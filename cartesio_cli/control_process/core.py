@@ -128,6 +128,7 @@ class ControlCore:
         self._catalog = Catalog(0, layout.to_dict())
         self._use_layout(layout)
         self._controller_id = id(self.loop.controller)
+        self._fits = True  # the running controller's snapshots fit the ring's slots
         self._row = np.zeros(self.ring.payload_floats)
         self._publish(first)
         self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
@@ -167,11 +168,18 @@ class ControlCore:
         self.ring.put_event(protocol.event("layout", layout=data))
 
     def _publish(self, snapshot: Snapshot) -> None:
-        if id(self.loop.controller) != self._controller_id or not self._encoder.matches(snapshot):
+        if id(self.loop.controller) != self._controller_id:  # tasks may differ: a new layout?
             self._controller_id = id(self.loop.controller)
+            self._fits = True
             if not self._encoder.matches(snapshot):
                 version = self._layout.version + 1
-                self._use_layout(layout_for(self.loop, snapshot, version=version))
+                try:
+                    self._use_layout(layout_for(self.loop, snapshot, version=version))
+                except CartesioError as exc:  # too wide for the ring: the loop goes on
+                    self.loop.faults.record("snapshot layout", exc)
+                    self._fits = False
+        if not self._fits:
+            return  # this controller's snapshots do not fit the ring (a fault says so)
         row = self._row[: self._layout.width]
         wall = snapshot.started if snapshot.started is not None else time.perf_counter()
         self._encoder.encode(snapshot, wall, row)

@@ -27,15 +27,20 @@ class _LevelBuffer:
         self.slices = [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)]
         for task, rows in zip(tasks, self.slices, strict=True):
             task.bind(self.problem.A[rows], self.problem.b[rows])
+        self._zero_weights = [np.zeros(len(t.rows)) for t in tasks]
 
     def fill(self, dt: float, tick: int) -> None:
-        w = self.problem.w
-        for task, rows in zip(self.tasks, self.slices, strict=True):
+        for task in self.tasks:
             if task.active:
                 task.update(dt, tick)
-                w[rows] = task.weights
-            else:
-                w[rows] = 0.0
+        if self.tasks:  # the weights of the level, in one copy
+            np.concatenate(
+                [
+                    task.weights if task.active else zero
+                    for task, zero in zip(self.tasks, self._zero_weights, strict=True)
+                ],
+                out=self.problem.w,
+            )
 
 
 class IkController(CartesianInterface):
@@ -106,7 +111,7 @@ class IkController(CartesianInterface):
             if bound.active:
                 bound.apply(self.lb, self.ub, self.dt)
         crossed = self.lb > self.ub
-        if crossed.any():
+        if np.count_nonzero(crossed):
             # Beyond a position limit: move back no faster than the velocity limit allows.
             lo, hi = self.lb[crossed], self.ub[crossed]
             safe = np.where(np.abs(lo) < np.abs(hi), lo, hi)

@@ -74,6 +74,9 @@ class OnlinePoseFilter:
         # The twist last asked of the velocity interface, as given (None: not in velocity
         # control, or limits changed since): asked again every tick, it costs one comparison.
         self._velocity_request: Vector | None = None
+        #: Moves planned so far (a new target, velocity or brake; also a reset): what a client
+        #: resending the same target must not increase.
+        self.plans = 0
         self.set_limits(limits)
         self.reset(initial)
 
@@ -177,6 +180,7 @@ class OnlinePoseFilter:
 
     def _start_move(self, interface: ruckig.ControlInterface, velocity: list[float]) -> None:
         """Plan a new move from now: to the target pose or (velocity interface) ``velocity``."""
+        self.plans += 1
         self._input.control_interface = interface
         self._velocity_request = None
         self._input.synchronization = ruckig.Synchronization.Phase

@@ -91,13 +91,23 @@ class ReferenceHandle(TaskHandle):
 
     # ------------------------------------------------------------------ references
     def set_pose_reference(self, pose: pin.SE3) -> None:
-        """Go to ``pose`` (in the base link) through the jerk-limited online filter."""
+        """Go to ``pose`` (in the base link) through the jerk-limited online filter.
+
+        The target the reference moves to or came to rest at, sent again (a client streaming
+        an unchanged pose), costs one comparison: it was checked when it came, and nothing is
+        re-planned.
+        """
+        target = getattr(self.motion, "target", None)  # holding or filtering towards it
+        if (
+            target is not None
+            and self.mode == ControlMode.POSITION
+            and isinstance(pose, pin.SE3)
+            and pose == target  # exact: every entry equal
+        ):
+            return
         pose = rules.se3(pose, task=self.name)
         self._require_mode(ControlMode.POSITION, "pose references")
         self._check_reach(pose, "the reference")
-        target = getattr(self.motion, "target", None)  # holding or filtering towards it
-        if target is not None and np.array_equal(pose.homogeneous, target.homogeneous):
-            return  # the same target again (a streaming client): nothing to re-plan
         self._hand_over()
         self._begin(Filtering(pose))
         self._filter.set_target(pose)

@@ -16,14 +16,11 @@ FLOATING_BASE_NAMES = tuple(f"VIRTUALJOINT_{i}" for i in range(1, 7))
 FLOATING_BASE_ALIASES = tuple(f"reference@v{i}" for i in range(6))
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_WORLD = pin.ReferenceFrame.WORLD
 
 
 #: A reference may be at most this many robot sizes from the task's current pose.
 REFERENCE_RADIUS_FACTOR = 10.0
-
-
-def _skew(p: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
 
 
 class RobotModel:
@@ -62,6 +59,7 @@ class RobotModel:
         self.q = self.q_home.copy()
         self.v = np.zeros(self.nv)
         self._com_valid = False
+        self._world_frames: dict[int, bool] = {}  # frame id -> is_world(frame)
         self.update(self.q)
         self.size = self._size()
         #: Farthest a task may be sent from where it is in one reference (m): beyond, the
@@ -286,30 +284,48 @@ class RobotModel:
         fid = self.frame_id(name)
         return pin.SE3.Identity() if fid < 0 else self.data.oMf[fid].copy()
 
+    def is_world(self, frame: int) -> bool:
+        """Whether frame id ``frame`` is the world: ``-1``, or a frame fixed to the universe
+        at its origin with its axes (a fixed-base robot's root link). Cached per frame."""
+        if frame < 0:
+            return True
+        known = self._world_frames.get(frame)
+        if known is None:
+            placed = self.model.frames[frame]
+            known = self._world_frames[frame] = int(placed.parentJoint) == 0 and bool(
+                placed.placement == pin.SE3.Identity()
+            )
+        return known
+
     def pose(self, distal: int, base: int) -> pin.SE3:
         """Pose of frame id ``distal`` in frame id ``base`` (``-1`` is the world)."""
         world_distal = self.data.oMf[distal] if distal >= 0 else pin.SE3.Identity()
-        if base < 0:
+        if self.is_world(base):
             return world_distal.copy()
         return self.data.oMf[base].actInv(world_distal)
+
+    def world_pose_views(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """Translation and rotation of frame id ``frame`` in the world, as views of the
+        model's own arrays: every :meth:`update` refreshes them in place (per-tick readers
+        keep them instead of copying the pose each tick). Read them, never write them."""
+        pose = self.data.oMf[frame]
+        return pose.translation, pose.rotation
 
     def jacobian(self, distal: int, base: int) -> np.ndarray:
         """6×nv Jacobian of the twist of ``distal`` relative to ``base``, in ``base`` axes.
 
         The linear part is the velocity of the distal origin seen from the base frame.
         """
-        jd = pin.getFrameJacobian(self.model, self.data, distal, _LWA)
-        if base < 0:
-            return jd
-        jb = pin.getFrameJacobian(self.model, self.data, base, _LWA)
-        oMb = self.data.oMf[base]
-        r = self.data.oMf[distal].translation - oMb.translation
-        rel = jd - jb
-        rel[:3] += _skew(r) @ jb[3:]
-        rt = oMb.rotation.T
-        rel[:3] = rt @ rel[:3]
-        rel[3:] = rt @ rel[3:]
-        return rel
+        if self.is_world(base):
+            return pin.getFrameJacobian(self.model, self.data, distal, _LWA)
+        # The relative spatial velocity (world frame) of the two links' joints, moved to the
+        # distal origin in base axes: the action of (R_base, p_distal)⁻¹. At that point it
+        # is ṗ_d − ṗ_b − ω_b × (p_d − p_b), the velocity seen from the base frame.
+        model, data = self.model, self.data
+        relative = pin.getFrameJacobian(model, data, distal, _WORLD)
+        relative -= pin.getFrameJacobian(model, data, base, _WORLD)
+        frame = pin.SE3(data.oMf[base].rotation, data.oMf[distal].translation)
+        return frame.toActionMatrixInverse() @ relative
 
     def com(self) -> np.ndarray:
         """Centre of mass in the world frame."""
@@ -323,7 +339,9 @@ class RobotModel:
 
     def _update_com(self) -> None:
         if not self._com_valid:
-            pin.jacobianCenterOfMass(self.model, self.data, self.q, False)
+            # The joint placements and Jacobians of update() are those of self.q: the variant
+            # without q reuses them instead of running the forward kinematics again.
+            pin.jacobianCenterOfMass(self.model, self.data, False)
             self._com_valid = True
 
     # ------------------------------------------------------------------ limits

@@ -80,14 +80,18 @@ class _Limits:
 
     @classmethod
     def of(
-        cls, x_l: np.ndarray, x_u: np.ndarray, G: np.ndarray, h_l: np.ndarray, h_u: np.ndarray,
+        cls,
+        x_l: np.ndarray,
+        x_u: np.ndarray,
+        G: np.ndarray,
+        h_l: np.ndarray,
+        h_u: np.ndarray,
         tol: float,
-    ) -> _Limits:  # fmt: skip
+    ) -> _Limits:
+        """The limits of a solve, with the slack ``tol`` on every side."""
         rows = G.shape[0] > 0
-        return cls(
-            x_l, x_u, G, h_l, h_u, x_l - tol, x_u + tol,
-            h_l - tol if rows else None, h_u + tol if rows else None,
-        )  # fmt: skip
+        g_lo, g_hi = (h_l - tol, h_u + tol) if rows else (None, None)
+        return cls(x_l, x_u, G, h_l, h_u, x_l - tol, x_u + tol, g_lo, g_hi)
 
     def admit(self, x: np.ndarray) -> bool:
         """Whether ``x`` satisfies the bounds and inequality rows (within the tolerance)."""
@@ -101,9 +105,11 @@ class _Limits:
 
 @dataclass(slots=True)
 class _Regularization:
-    """The cost every level adds, ``½ xᵀPx + cᵀx``; ``P`` None means ``ε I`` (and ``c = 0``)."""
+    """The cost every level adds, ``½ xᵀPx + cᵀx``: ``P = ε I`` and ``c = 0`` when ``P`` is
+    None (no regularisation tasks); ``scaled_identity`` is ``ε I``."""
 
     eps: float
+    scaled_identity: np.ndarray
     P: np.ndarray | None = None
     c: np.ndarray | None = None
 
@@ -133,7 +139,7 @@ class HierarchicalQp:
         self.equality_tolerance = 1e-6
         self.always_qp = always_qp
         self._eye = np.eye(nv)
-        self._eps_eye = (regularization, regularization * self._eye)
+        self._scaled_eye = (regularization, regularization * self._eye)  # (ε, ε I), cached
         self._empty_rows = np.zeros((0, nv))
         self._empty = np.zeros(0)
         self._inf = np.full(nv, np.inf)  # "no bound" on the step of a reduced level
@@ -229,7 +235,7 @@ class HierarchicalQp:
         g = WAN.T @ (-level.b if x is None else A @ x - level.b)
         if reg.P is None:
             r = H.shape[0]
-            H += self._eps_eye[1] if r == self.nv else self._eps_eye[1][:r, :r]
+            H += reg.scaled_identity[:r, :r]
             if x is not None:
                 g += reg.eps * (x if null is None else null.T @ x)
             return AN, H, g
@@ -286,13 +292,14 @@ class HierarchicalQp:
 
     def _regularization_terms(self, regularizer: LevelProblem | None) -> _Regularization:
         eps = self.regularization
+        if self._scaled_eye[0] != eps:  # changed since the last solve
+            self._scaled_eye = (eps, eps * self._eye)
+        scaled = self._scaled_eye[1]
         if regularizer is None:
-            if self._eps_eye[0] != eps:  # changed since construction
-                self._eps_eye = (eps, eps * self._eye)
-            return _Regularization(eps)
+            return _Regularization(eps, scaled)
         Aw = regularizer.A * regularizer.w[:, None]
         P = eps * (regularizer.A.T @ Aw) + REGULARIZER_RIDGE * self._eye
-        return _Regularization(eps, P, -eps * (Aw.T @ regularizer.b))
+        return _Regularization(eps, scaled, P, -eps * (Aw.T @ regularizer.b))
 
     def _shrink_null_space(
         self, null: np.ndarray | None, AN: np.ndarray, w: np.ndarray

@@ -64,11 +64,17 @@ class Task(StackItem, ABC):
         A = J[rows] (masked joints zeroed),   b = v_ff[rows] + (lambda / dt) * gains * e[rows]
 
     ``lambda`` keeps CartesI/O's meaning: the fraction of the error corrected in one period.
+
+    Once bound to a level (:meth:`bind`), a task that keeps every row and every joint fills
+    ``J`` in the level's matrix directly: ``J`` *is* ``A`` then. A task whose Jacobian never
+    changes (``constant_jacobian``) has ``A`` assembled once.
     """
 
     kind = "Task"
     role = Role.TASK
     full_size = 0
+    #: Whether ``J`` is set once, at construction (``compute`` only fills ``e``).
+    constant_jacobian: ClassVar[bool] = False
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
@@ -85,6 +91,10 @@ class Task(StackItem, ABC):
         self._masked_columns = (
             None if self.column_mask is None else np.flatnonzero(~self.column_mask)
         )
+        # Whether bind() may make J the level's rows (every row, every joint, arrays owned).
+        self._fills_level = self._all_rows and self._masked_columns is None
+        self._assembled = False  # A holds J's rows (kept for a constant Jacobian)
+        self._scaled = np.zeros(self.full_size)  # (lambda / dt) gains e + v_ff, every row
         self.A = np.zeros((m, robot.nv))
         self.b = np.zeros(m)
         self._tick = -1
@@ -155,24 +165,43 @@ class Task(StackItem, ABC):
 
     def update(self, dt: float, tick: int) -> None:
         """Compute the task for this tick and assemble ``A`` and ``b`` (in place)."""
-        self.refresh(tick)
-        gain = self.lambda_ / dt
+        if self._tick != tick:
+            self._tick = tick
+            self.compute()
+        if self.J is not self.A and not (self.constant_jacobian and self._assembled):
+            self._assemble_rows()
+        b = self.b
+        if self._all_rows:
+            np.multiply(self.e, self.gains, out=b)
+            b *= self.lambda_ / dt
+            b += self.v_ff
+        else:
+            scaled = self._scaled
+            np.multiply(self.e, self.gains, out=scaled)
+            scaled *= self.lambda_ / dt
+            scaled += self.v_ff
+            np.take(scaled, self.rows, out=b)
+
+    def _assemble_rows(self) -> None:
+        """``A = J[rows]`` with the masked joints' columns zeroed."""
         if self._all_rows:
             self.A[:] = self.J
-            np.multiply(self.e, self.gains, out=self.b)
-            self.b *= gain
-            self.b += self.v_ff
         else:
-            rows = self.rows
-            np.take(self.J, rows, axis=0, out=self.A)
-            self.b[:] = self.v_ff[rows] + gain * self.gains[rows] * self.e[rows]
+            np.take(self.J, self.rows, axis=0, out=self.A)
         if self._masked_columns is not None:
             self.A[:, self._masked_columns] = 0.0
+        self._assembled = True
 
     def bind(self, A: np.ndarray, b: np.ndarray) -> None:
-        """Assemble into these arrays from now on (views into a level's matrices)."""
+        """Assemble into these arrays from now on (views into a level's matrices).
+
+        A task that keeps every row and joint computes its Jacobian there from now on.
+        """
         A[:] = self.A
         b[:] = self.b
+        if self._fills_level:
+            A[:] = self.J
+            self.J = A
         self.A, self.b = A, b
 
     def error_norm(self) -> float:

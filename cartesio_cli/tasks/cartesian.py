@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pinocchio as pin
 
 from cartesio_cli import validation as rules
@@ -10,6 +11,8 @@ from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.stack.registry import Key, Reference, TaskKind
 from cartesio_cli.tasks.base import builtin_type
 from cartesio_cli.tasks.link import LinkTask, link_keys
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class CartesianTask(LinkTask):
@@ -28,6 +31,14 @@ class CartesianTask(LinkTask):
         if self.distal_id == self.base_id:
             raise spec.error("distal_link and base_link are the same frame", "distal_link")
         self.gains[3:] = spec.params["orientation_gain"]
+        self._e_linear, self._e_angular = self.e[:3], self.e[3:]
+        # The distal link's world pose, read in place each tick (views of the model's).
+        self._position, rotation = robot.world_pose_views(self.distal_id)
+        self._rotation_t = rotation.T
+        # The reference's arrays, kept while it is the same object (views of it: keeping
+        # the object keeps them valid; a new reference is looked up again).
+        self._held: pin.SE3 | None = None
+        self._ref_position, self._ref_rotation = np.zeros(3), np.eye(3)
         self.reference = self.current_pose()
         self.velocity_reference = self.v_ff  # the feed-forward twist, written by the interface
 
@@ -44,13 +55,19 @@ class CartesianTask(LinkTask):
         self.velocity_reference[:] = 0.0
 
     def compute(self) -> None:
-        robot = self.robot
-        self.J[:] = robot.jacobian(self.distal_id, self.base_id)
-        pose = robot.pose(self.distal_id, self.base_id)
         ref = self.reference
-        e = self.e
-        e[:3] = ref.translation - pose.translation
-        e[3:] = pin.log3(ref.rotation @ pose.rotation.T)
+        if ref is not self._held:
+            self._held, self._ref_position, self._ref_rotation = ref, ref.translation, ref.rotation
+        robot = self.robot
+        if robot.is_world(self.base_id):  # the distal link's own Jacobian and pose
+            self.J[:] = pin.getFrameJacobian(robot.model, robot.data, self.distal_id, _LWA)
+            position, rotation_t = self._position, self._rotation_t
+        else:
+            self.J[:] = robot.jacobian(self.distal_id, self.base_id)
+            pose = robot.pose(self.distal_id, self.base_id)
+            position, rotation_t = pose.translation, pose.rotation.T
+        np.subtract(self._ref_position, position, out=self._e_linear)
+        self._e_angular[:] = pin.log3(self._ref_rotation.dot(rotation_t))
 
 
 TASK_TYPE = builtin_type(

@@ -55,8 +55,13 @@ class JointLimitsConstraint(BoundConstraint):
         q = self.robot.q[self.q_idx]
         s = self.spec.params["bound_scaling"] / dt
         iv = self.v_idx
-        lb[iv] = np.maximum(lb[iv], s * (self.q_lower[iv] - q))
-        ub[iv] = np.minimum(ub[iv], s * (self.q_upper[iv] - q))
+        lower, upper = self.q_lower[iv], self.q_upper[iv]
+        lower -= q
+        lower *= s
+        upper -= q
+        upper *= s
+        lb[iv] = np.maximum(lb[iv], lower, out=lower)
+        ub[iv] = np.minimum(ub[iv], upper, out=upper)
 
 
 class VelocityLimitsConstraint(BoundConstraint):

@@ -18,6 +18,7 @@ class PosturalTask(Task):
     """
 
     kind = TaskKind.POSTURAL
+    constant_jacobian = True  # the identity
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         self.full_size = robot.nv

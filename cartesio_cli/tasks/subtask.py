@@ -19,10 +19,17 @@ class Subtask(Task):
         self.full_size = parent.full_size
         super().__init__(spec, robot)
         # Share the parent's arrays: the parent fills them in place.
+        self._share_parent_arrays()
+        self._fills_level = False  # its J is the parent's
+
+    def _share_parent_arrays(self) -> None:
+        parent = self.parent
         self.J, self.e, self.v_ff, self.gains = parent.J, parent.e, parent.v_ff, parent.gains
 
     def compute(self) -> None:
         self.parent.refresh(self._tick)
+        # The parent may have moved its Jacobian into its level's matrix (Task.bind).
+        self._share_parent_arrays()
 
 
 def _needs_indices(spec: TaskSpec) -> None:
