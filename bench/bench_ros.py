@@ -415,10 +415,15 @@ def main() -> None:
             print(f"scenario {name}...", file=sys.stderr, flush=True)
             results[name] = scenario(name, args.samples, rate, folder, args.flood, options)
         base = results["baseline"]["jitter_rms_ms"]
+        # During the probe's steps (the bridge's heartbeat: its last 10,000 ticks), and over
+        # the control process's whole life (bridge start-up and discovery included).
         results["jitter_ratio_to_baseline"] = {
-            name: round(results[name]["loop_total"]["jitter_rms_ms"] / base, 2)
+            name: {
+                "scenario": round(results[name]["loop"]["jitter_rms_ms"] / base, 2),
+                "whole_run": round(results[name]["loop_total"]["jitter_rms_ms"] / base, 2),
+            }
             for name, _, _ in scenarios
-            if "loop_total" in results[name]
+            if "loop" in results[name] and "loop_total" in results[name]
         }
     print(json.dumps(results, indent=2))
     if args.json is not None:

@@ -17,6 +17,8 @@ from cartesio_cli.cli_options import (
     NoRecordOpt,
     OptionalRateOpt,
     RecordOpt,
+    RtCpuOpt,
+    RtPriorityOpt,
     VideoOpt,
     behaviour_path,
     exclusive,
@@ -57,6 +59,8 @@ def behave(
             "checks.",
         ),
     ] = False,
+    rt_cpu: RtCpuOpt = None,
+    rt_priority: RtPriorityOpt = None,
 ) -> None:
     """Run a behaviour (a state machine) against a backend, or a running server."""
     # Imported here: `cartesio --help` and `cartesio check` need none of the runtime.
@@ -90,7 +94,9 @@ def behave(
 
             record = record or default_bag_path(file)
         if realtime:
-            core, remote, robot = open_realtime(cls, file, backend, rate, record)
+            core, remote, robot = open_realtime(
+                cls, file, backend, rate, record, rt_cpu, rt_priority
+            )
             where += f", real time (control process {core.pid})"
             if record is not None:
                 listeners.append(_remote_recorder(robot.client, cls.__name__))

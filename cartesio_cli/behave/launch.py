@@ -50,12 +50,15 @@ def open_realtime(
     backend: str = "mujoco",
     rate: float | None = None,
     record: Path | None = None,
+    rt_cpu: int | None = None,
+    rt_priority: int | None = None,
 ) -> tuple[Any, Any, ClientRobot]:
     """The behaviour's stack in a control process of its own, at wall-clock rate, and the
     client robot that drives it from this process: (control process, its client, robot).
 
     The control process records the run (``record``); its snapshots carry the task links'
-    poses (the behaviour reads them with ``frame_pose``).
+    poses (the behaviour reads them with ``frame_pose``); ``rt_cpu``/``rt_priority`` are its
+    real-time settings.
     """
     from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
     from cartesio_cli.realtime.remote import CoreClient
@@ -63,7 +66,10 @@ def open_realtime(
     from cartesio_cli.stack.loader import load_problem
 
     stack = behaviour_stack(cls, path)
-    options = CoreOptions(stack, None, rate or cls.rate, backend, record=record, task_frames=True)
+    options = CoreOptions(
+        stack, None, rate or cls.rate, backend, record=record, task_frames=True,
+        rt_cpu=rt_cpu, rt_priority=rt_priority,
+    )  # fmt: skip
     core = CoreProcess(options).start()
     try:
         remote = CoreClient(core.name, "behaviour")

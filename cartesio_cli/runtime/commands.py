@@ -209,15 +209,16 @@ class Command:
 
         A pure function of the command (so a replay prepares the same), done by whoever
         submits it: the slow parts (decoding hundreds of waypoints, reading and checking a
-        stack file) never run on the control thread.
+        stack file) never run on the control thread. Call it after :meth:`validate` (poses
+        are not checked again).
         """
         task = self.task or ""
         args = dict(self.args)
         if "pose" in args:
-            args["pose"] = pose_from_dict(args["pose"], task)
+            args["pose"] = _checked_pose(args["pose"])
         if "waypoints" in args:
             args["waypoints"] = [
-                (float(t), pose_from_dict(p, task)) for t, p in _pairs(args["waypoints"], task)
+                (float(t), _checked_pose(p)) for t, p in _pairs(args["waypoints"], task)
             ]
         if "twist" in args:
             args["twist"] = np.asarray(args["twist"], dtype=float)
@@ -259,6 +260,14 @@ def command_from_call(
         if key in values and np.ndim(values[key]) > 0:
             values[key] = [float(x) for x in np.asarray(values[key], dtype=float)]
     return Command(method, task, values, source)
+
+
+def _checked_pose(data: Any) -> pin.SE3:
+    """The pose of a ``{"position", "quaternion"}`` mapping that :meth:`Command.validate`
+    already checked (the same SE3 as :func:`pose_from_dict`, without checking it twice)."""
+    position = np.asarray(data["position"], dtype=float)
+    quaternion = np.asarray(data["quaternion"], dtype=float)
+    return pin.SE3(rules.rotation_of(quaternion), position)
 
 
 def _pairs(waypoints: Any, task: str) -> list[tuple[Any, Any]]:

@@ -152,15 +152,19 @@ class ControlLoop:
                 self.faults.record(f"feedback module '{module.name}'", exc)
                 self.failed_modules.add(module.name)
 
-    def execute(self, command: Command, prepared: dict[str, Any] | None = None) -> Any:
+    def execute(
+        self, command: Command, prepared: dict[str, Any] | None = None, refresh: bool = True
+    ) -> Any:
         """Apply a command now, in the calling thread, and tell the command listeners.
 
         Only for the thread that drives the loop (offline runs, behaviours in-process);
         other threads submit to :attr:`commands`. Raises the command's :class:`CartesioError`.
+        ``refresh=False``: the model is already at the loop's state (a batch of commands).
         """
         error: str | None = None
         try:
-            self.robot.update(self.q)
+            if refresh:
+                self.robot.update(self.q)
             if prepared is None:
                 command.validate()
                 prepared = command.prepare()
@@ -197,12 +201,15 @@ class ControlLoop:
         return method(**args)
 
     def _apply_commands(self) -> None:
-        for item in self.commands.drain():
+        items = self.commands.drain()
+        if items:  # one kinematics update for the batch: commands do not move the robot
+            self.robot.update(self.q)
+        for item in items:
             future = item.future
             if not future.set_running_or_notify_cancel():
                 continue  # its caller gave up waiting before the loop got to it
             try:
-                value = self.execute(item.command, item.prepared)
+                value = self.execute(item.command, item.prepared, refresh=False)
             except CartesioError as exc:
                 future.set_exception(exc)
                 continue
