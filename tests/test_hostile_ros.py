@@ -62,6 +62,7 @@ CAMPAIGN = int(os.environ.get("CARTESIO_CAMPAIGN", "2000"))
 RATE = 1000.0
 HEARTBEAT_RATE = 2.0
 MAX_STALL = 0.25  # s: no period this long, whatever the input
+RT = ("--rt-priority", "80")  # the control process asks for SCHED_FIFO (falls back if refused)
 RECOVERED = 0.9  # fraction of the rate before the attack a 2 s window must reach after
 # Under a barrage of ~100 requests a second (and controller swaps, ~25 ms each) the loop,
 # sharing one process and GIL with the ROS executors, slows but never stops; it is back to
@@ -102,7 +103,7 @@ def server(
 ) -> Iterator[subprocess.Popen[str]]:
     folder = tmp_path_factory.mktemp("hostile")
     use_ros_env(folder, DOMAIN_ID)
-    with server_process(folder, DOMAIN_ID, STACK, "--stack-dir", str(allowed)) as (proc, _):
+    with server_process(folder, DOMAIN_ID, STACK, "--stack-dir", str(allowed), *RT) as (proc, _):
         yield proc
 
 

@@ -18,6 +18,7 @@ import json
 import os
 import selectors
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -43,6 +44,7 @@ from cartesio_cli.validation import quote
 
 MAX_CLIENTS = 64
 COMMANDS_PER_CLIENT_TICK = 16  # a flooding client cannot take a whole tick
+LARGE_MESSAGE = 1024  # bytes: longer commands are parsed and checked off the loop thread
 # Reference streams: of several queued for one task in one tick, only the newest is applied
 # (the others would be replaced within the same tick anyway).
 STREAMED = frozenset({"set_velocity_reference", "set_pose_reference", "set_position_reference"})
@@ -67,6 +69,26 @@ class Catalog:
     start: int
     layout: dict[str, Any]
     strings: dict[int, str] = field(default_factory=dict)
+
+
+def command_of(message: bytes, source: str) -> tuple[Any, Command]:
+    """The request id and the :class:`Command` of a queued message (``ValueError`` if it is
+    not a JSON object); the command is checked later, by :meth:`Command.validate`."""
+    data = json.loads(message)
+    if not isinstance(data, dict):
+        raise ValueError("a command must be a JSON object")
+    method: Any = data.get("method")  # validate() names a non-string one
+    task: Any = data.get("task")
+    return data.get("id"), Command(method, task, data.get("args", {}), source)
+
+
+def _request_id(message: bytes) -> Any:
+    """The ``id`` of a command message, or None (it is answered to its sender by that id)."""
+    try:
+        data = json.loads(message)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    return data.get("id") if isinstance(data, dict) else None
 
 
 def _stream(command: Command) -> tuple[str, str] | None:
@@ -261,7 +283,10 @@ class ControlCore:
                 self._clients.remove(client)
                 client.queue.close()
                 continue
-            batch = [self._parse(client, m) for m in client.queue.get_all(COMMANDS_PER_CLIENT_TICK)]
+            messages = client.queue.get_all(COMMANDS_PER_CLIENT_TICK)
+            for message in [m for m in messages if len(m) > LARGE_MESSAGE]:
+                self._take_large(client, message)
+            batch = [self._parse(client, m) for m in messages if len(m) <= LARGE_MESSAGE]
             latest = {_stream(item[1]): i for i, item in enumerate(batch) if item is not None}
             for i, item in enumerate(batch):
                 if item is None:
@@ -274,18 +299,33 @@ class ControlCore:
         self.ring.status[STATUS["clients"]] = len(self._clients)
 
     def _parse(self, client: ClientLink, message: bytes) -> tuple[Any, Command] | None:
-        request: Any = None
         try:
-            data = json.loads(message)
-            if not isinstance(data, dict):
-                raise ValueError("a command must be a JSON object")
-            request = data.get("id")
-            method: Any = data.get("method")  # validate() names a non-string one
-            task: Any = data.get("task")
-            return request, Command(method, task, data.get("args", {}), client.source)
+            return command_of(message, client.source)
         except (ValueError, UnicodeDecodeError) as exc:
-            self._refuse(client.id, request, f"malformed command: {quote(str(exc), 200)}")
+            reason = f"malformed command: {quote(str(exc), 200)}"
+            self._refuse(client.id, _request_id(message), reason)
             return None
+
+    def _take_large(self, client: ClientLink, message: bytes) -> None:
+        """Parse, check and prepare a large command (many waypoints, a long posture) in the
+        preparer thread — a megabyte of JSON takes milliseconds, never the loop's; only the
+        loop thread writes the ring, so the outcome comes back through :attr:`_done`."""
+
+        def prepare() -> None:
+            request: Any = None
+            try:
+                request, command = command_of(message, client.source)
+                applied = self.loop.commands.submit(command)
+            except Exception as exc:  # malformed or refused: answered like any command
+                if isinstance(exc, ValueError | UnicodeDecodeError):
+                    exc = CartesioError(f"malformed command: {quote(str(exc), 200)}")
+                failed: Future[Any] = Future()
+                failed.set_exception(exc)
+                self._done.append((client.id, request, failed))
+                return
+            applied.add_done_callback(lambda f: self._done.append((client.id, request, f)))
+
+        self._preparer.submit(prepare)
 
     def _take(self, client: ClientLink, request: Any, command: Command) -> None:
         if command.method == "load_controller" and command.args.get("stack"):
@@ -381,6 +421,10 @@ class ControlCore:
         loop.controller.driver = None
         self._doorman.start()
         self.running = True
+        # The preparer may hold the GIL for a large command: the loop gets it back within a
+        # tenth of a period (the default switch interval is 5 ms).
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(switch, period / 10))
         gc.collect()
         gc.freeze()
         gc.disable()
@@ -409,6 +453,7 @@ class ControlCore:
                 elif remaining < -period:
                     deadline = time.perf_counter()  # a whole period late: no burst to catch up
         finally:
+            sys.setswitchinterval(switch)
             gc.enable()
             gc.unfreeze()
             self.running = False
