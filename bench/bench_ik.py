@@ -16,8 +16,10 @@ with ``Δq = v dt`` and their error sign; the same problem with ``α = λ`` and 
 Joint limits use pink's default gain (0.5) everywhere and velocity limits the URDF values.
 
 Run:  .venv/bin/python bench/bench_ik.py [--ticks 2000] [--json out.json] [--profile] [--stacks]
+      [--collision] [--problems ...]
 
-``--stacks`` adds the compute time of every shipped stack's 1 kHz control tick (median, p99).
+``--stacks`` adds the compute time of every shipped stack's 1 kHz control tick (median, p99);
+``--collision`` the cost of CENTAURO's collision constraint with 10 and 50 active pairs.
 """
 
 from __future__ import annotations
@@ -720,6 +722,107 @@ def print_stacks(rows: list[dict[str, Any]], console: Console) -> None:
     console.print(table)
 
 
+# --------------------------------------------------------------------------- collision
+
+#: CENTAURO's arms against its legs, pelvis, torso and each other (the head is left out).
+COLLISION_ARMS = ["arm[12]_[1-6]", "ball[12]"]
+COLLISION_HEAD = ["neck_1", "velodyne_motor", "d435_head_motor", "D435_head_camera_link",
+                  "D435i_camera_link"]  # fmt: skip
+
+
+def time_collision(ticks: int) -> list[dict[str, Any]]:
+    """Per-tick cost of CENTAURO's CollisionConstraint (geometry, pair search and rows) along
+    a motion of both arms (sinusoids of 0.4 rad on every arm joint, 1.5 s period):
+    ``fill()`` alone, and the whole IK solve with and without it.
+
+    Rows: no constraint; influence 0.1 m (CartesI/O's example: the pairs near at each
+    tick); influence 0.5 m with ``max_pairs`` 10 and 50 (more than 50 pairs are then within
+    it at every tick, so ``max_pairs`` sets the number of active rows). The cyclic garbage
+    collector is paused.
+    """
+    rows = []
+    base = _centauro_collision_stack(10)
+    reference = IkController(_robot("centauro"), problem_from_dict(base), 1e-3)
+    arm = [reference.robot.dof_index(j) for j in reference.robot.joint_names if "j_arm" in j]
+    phase = np.linspace(0.0, np.pi, len(arm))
+    for influence, pairs in ((0.0, None), (0.1, 50), (0.5, 10), (0.5, 50)):
+        stack = _centauro_collision_stack(pairs or 10)
+        stack["Collision"]["influence_distance"] = influence or 0.1
+        if pairs is None:
+            stack["constraints"] = ["JointLimits", "VelocityLimits"]
+        ctl = IkController(_robot("centauro"), problem_from_dict(stack), 1e-3)
+        r = ctl.robot
+        fill, solve, active = np.empty(ticks), np.empty(ticks), np.empty(ticks)
+        gc.collect()
+        gc.disable()
+        try:
+            for i in range(ticks):
+                q = r.q_home.copy()
+                q[np.array(arm) + 1] += 0.4 * np.sin(2 * np.pi * i / 1500 + phase)
+                r.update(q)
+                if ctl.inequalities:
+                    c = ctl.inequalities[0]
+                    start = time.perf_counter()
+                    active[i] = c.fill(ctl.G, ctl.h_l, ctl.h_u, 1e-3, i)
+                    fill[i] = time.perf_counter() - start
+                start = time.perf_counter()
+                ctl.solve()
+                solve[i] = time.perf_counter() - start
+        finally:
+            gc.enable()
+        rows.append(
+            {
+                "influence_m": influence,
+                "active_pairs": 0 if pairs is None else int(np.median(active)),
+                "pairs_checked": len(ctl.inequalities[0].pairs) if ctl.inequalities else 0,
+                "constraint_median_us": float(np.median(fill) * 1e6) if pairs else 0.0,
+                "constraint_p99_us": float(np.percentile(fill, 99) * 1e6) if pairs else 0.0,
+                "solve_median_us": float(np.median(solve) * 1e6),
+                "solve_p99_us": float(np.percentile(solve, 99) * 1e6),
+            }
+        )
+    return rows
+
+
+def _robot(name: str) -> RobotModel:
+    return RobotModel(RobotConfig.load(ROOT / "robots" / f"{name}.yaml"))
+
+
+def _centauro_collision_stack(max_pairs: int) -> dict[str, Any]:
+    held = {"type": "Cartesian", "lambda": 0.1}
+    return {
+        "stack": [[f"Wheel{i}" for i in range(1, 5)], ["Postural"]],
+        "constraints": ["JointLimits", "VelocityLimits", "Collision"],
+        **{f"Wheel{i}": {**held, "distal_link": f"contact_{i}"} for i in range(1, 5)},
+        "Postural": {"type": "Postural", "lambda": 0.01},
+        "JointLimits": {"type": "JointLimits"},
+        "VelocityLimits": {"type": "VelocityLimits"},
+        "Collision": {
+            "type": "CollisionConstraint",
+            "distance_threshold": 0.02,
+            "influence_distance": 0.5,
+            "max_pairs": max_pairs,
+            "whitelist": COLLISION_ARMS,
+            "blacklist": COLLISION_HEAD,
+        },
+    }
+
+
+def print_collision(rows: list[dict[str, Any]], console: Console) -> None:
+    table = Table(title="CENTAURO collision constraint (arms vs legs, pelvis, torso, arms)")
+    for column in ("influence m", "active pairs (median)", "pairs checked",
+                   "constraint median us", "constraint p99 us", "IK solve median us",
+                   "IK solve p99 us"):  # fmt: skip
+        table.add_column(column, justify="right")
+    for r in rows:
+        table.add_row(
+            f"{r['influence_m']:g}", str(r["active_pairs"]), str(r["pairs_checked"]),
+            f"{r['constraint_median_us']:.1f}", f"{r['constraint_p99_us']:.1f}",
+            f"{r['solve_median_us']:.0f}", f"{r['solve_p99_us']:.0f}",
+        )  # fmt: skip
+    console.print(table)
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ticks", type=int, default=2000, help="timed ticks per run (>= 2000)")
@@ -729,6 +832,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--profile", action="store_true", help="cProfile cartesio on CENTAURO")
     parser.add_argument(
         "--stacks", action="store_true", help="also time every shipped stack's control tick"
+    )
+    parser.add_argument(
+        "--collision", action="store_true", help="also time CENTAURO's collision constraint"
     )
     return parser.parse_args(argv)
 
@@ -755,10 +861,17 @@ def main(argv: Sequence[str] | None = None) -> None:
         console.log(f"shipped stacks: {args.ticks} ticks each")
         stacks = time_stacks(args.ticks)
         print_stacks(stacks, console)
+    collision: list[dict[str, Any]] = []
+    if args.collision:
+        console.log(f"collision constraint: {args.ticks} ticks per row")
+        collision = time_collision(args.ticks)
+        print_collision(collision, console)
     if args.json:
         report: dict[str, Any] = {"meta": metadata(args), "results": [asdict(r) for r in results]}
         if stacks:
             report["stacks"] = stacks
+        if collision:
+            report["collision"] = collision
         args.json.write_text(json.dumps(report, indent=2))
     if args.profile:
         profile_cartesio(make_setup(_centauro()), 500, console)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -115,6 +116,19 @@ def test_the_repl_variables_offer_every_api_method() -> None:
 
 
 # ---------------------------------------------------------------------- the script
+def _at_rest(task: Any, timeout: float = 10.0) -> None:
+    """Wait until the task's link has stopped (at once offline: no time passes there)."""
+    deadline = time.monotonic() + timeout
+    previous = task.get_current_pose()
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        now = task.get_current_pose()
+        if np.abs(now.homogeneous - previous.homogeneous).max() < 1e-8:
+            return
+        previous = now
+    pytest.fail(f"task '{task.name}' still moves after {timeout:g} s")
+
+
 def exercise(task: Any, reference: Reference) -> None:
     """Call every method of ``reference``'s API on ``task`` and check what each did."""
     assert task.kind == STACK[task.name]["type"]
@@ -122,6 +136,7 @@ def exercise(task: Any, reference: Reference) -> None:
     if reference is Reference.POSE:
         assert task.get_distal_link() == STACK[task.name]["distal_link"]
         base = task.get_base_link()
+        _at_rest(task)  # re-expressed in a moving link, a reference moves with it
         before = task.get_pose_reference()[0]
         task.set_base_link("panda_link3")
         assert task.get_base_link() == "panda_link3"

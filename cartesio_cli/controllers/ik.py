@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from cartesio_cli.errors import CartesioError
 from cartesio_cli.interface.base import CartesianInterface, Hierarchy
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.solver.hqp import HierarchicalQp, HqpResult, LevelProblem
 from cartesio_cli.stack.problem import Problem, TaskSpec
+from cartesio_cli.stack.registry import Role
+from cartesio_cli.stack.scene import SceneObject, scene_objects_from_list
 from cartesio_cli.tasks.base import Task
+from cartesio_cli.tasks.collision import InequalityConstraint, SceneUser
 from cartesio_cli.tasks.factory import TaskFactory
 from cartesio_cli.tasks.limits import BoundConstraint
 
@@ -47,9 +51,9 @@ class IkController(CartesianInterface):
     """Velocity-level hierarchical IK for a :class:`Problem` on a :class:`RobotModel`.
 
     Each tick, after ``robot.update(q)``, :meth:`update` advances the references and
-    :meth:`solve` returns joint velocities (size nv) that respect every bound, priority by
-    priority. It never returns NaN: a failed solve gives zero velocity (or, if only a lower
-    level failed, the higher levels' solution).
+    :meth:`solve` returns joint velocities (size nv) that respect every bound and inequality
+    row (collision avoidance), priority by priority. It never returns NaN: a failed solve
+    gives zero velocity (or, if only a lower level failed, the higher levels' solution).
     """
 
     name = "ik"
@@ -58,14 +62,25 @@ class IkController(CartesianInterface):
         super().__init__(robot, problem, dt)
         specs: dict[str, TaskSpec] = {t.label: t for t in problem.all_tasks()}
         factory = TaskFactory(robot, specs)
+        for level in problem.levels:
+            for spec in level.tasks:
+                if spec.task_type.role.constraint_only:
+                    raise spec.error(
+                        f"{spec.type} is a constraint: list it under 'constraints'", "type"
+                    )
         self.levels: list[list[Task]] = [
             [factory.task(s) for s in lv.tasks] for lv in problem.levels
         ]
         self.bounds: list[BoundConstraint] = []
         self.equalities: list[Task] = []
+        # Inequality rows (collision avoidance) shared by every level.
+        self.inequalities: list[InequalityConstraint] = []
         for spec in problem.constraints:
-            if spec.is_bound:
+            role = spec.task_type.role
+            if role is Role.BOUND:
                 self.bounds.append(factory.bound(spec))
+            elif role is Role.INEQUALITY:
+                self.inequalities.append(spec.task_type.implementation(spec, robot))
             else:
                 self.equalities.append(factory.task(spec))
         self.regularizers = [factory.task(s) for s in problem.regularization_tasks]
@@ -82,14 +97,50 @@ class IkController(CartesianInterface):
         self._reg_buffer = _LevelBuffer(self.regularizers, robot.nv) if self.regularizers else None
         self.lb = np.empty(robot.nv)
         self.ub = np.empty(robot.nv)
+        rows = sum(c.max_rows for c in self.inequalities)
+        self.G = np.zeros((rows, robot.nv))
+        self.h_l = np.full(rows, -np.inf)
+        self.h_u = np.full(rows, np.inf)
+        self.inequality_rows = 0  # rows of G in use this tick
         self.tick = 0
+        self._give_scene(robot, problem)
         self._register_tasks(self.tasks)
+
+    def _give_scene(self, robot: RobotModel, problem: Problem) -> None:
+        """Hand the robot file's and the stack's scene objects to the items that avoid them
+        (parsed only when one does: a stack without collision avoidance is untouched)."""
+        users = [
+            item
+            for item in (*self.tasks.values(), *self.inequalities)
+            if isinstance(item, SceneUser)
+        ]
+        if not users:
+            return
+        objects: list[SceneObject] = []
+        for entries, source, key in (
+            (robot.config.scene, robot.config.source, "scene"),
+            (problem.scene, problem.source, "scene"),
+        ):
+            try:
+                objects += scene_objects_from_list(list(entries))
+            except CartesioError as exc:
+                raise CartesioError(exc.message, file=source, key=key) from None
+        names = [o.name for o in objects]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise CartesioError(
+                f"scene objects in both the robot file and the stack: {', '.join(twice)}",
+                file=problem.source,
+                key="scene",
+            )
+        for user in users:
+            user.use_scene(objects, problem.source)
 
     def hierarchy(self) -> Hierarchy:
         return Hierarchy(
             [list(level) for level in self.levels],
             list(self.equalities),
-            [(bound.label, bound.kind) for bound in self.bounds],
+            [(bound.label, bound.kind) for bound in (*self.bounds, *self.inequalities)],
         )
 
     def task(self, label: str) -> Task:
@@ -118,6 +169,17 @@ class IkController(CartesianInterface):
             self.lb[crossed] = safe
             self.ub[crossed] = safe
 
+    def compute_inequalities(self) -> int:
+        """Fill the active inequality rows at the top of ``G``/``h_l``/``h_u``; their number."""
+        used = 0
+        for constraint in self.inequalities:
+            if constraint.active:
+                used += constraint.fill(
+                    self.G[used:], self.h_l[used:], self.h_u[used:], self.dt, self.tick
+                )
+        self.inequality_rows = used
+        return used
+
     def solve(self) -> HqpResult:
         """Solve the stack for the robot's current state."""
         self.tick += 1
@@ -125,6 +187,10 @@ class IkController(CartesianInterface):
         for buffer in self._buffers:
             buffer.fill(dt, tick)
         self.compute_bounds()
+        G = h_l = h_u = None  # no rows: the solve is exactly the one without inequalities
+        if self.inequalities and self.compute_inequalities():
+            used = self.inequality_rows
+            G, h_l, h_u = self.G[:used], self.h_l[:used], self.h_u[:used]
         regularizer = None
         if self._reg_buffer is not None:
             self._reg_buffer.fill(dt, tick)
@@ -133,6 +199,9 @@ class IkController(CartesianInterface):
             [b.problem for b in self._buffers],
             self.lb,
             self.ub,
+            G,
+            h_l,
+            h_u,
             regularizer=regularizer,
             hard_first_level=bool(self.equalities),
         )

@@ -1,12 +1,13 @@
 """The task registry: one :class:`TaskType` record per stack ``type:``, read by every layer.
 
-A record says what a type is (a task of rows ``A v ≈ b`` or bounds on ``v``), which YAML keys
-it takes besides the common ones (each with its validation rule and default), which reference
-the CartesianInterface offers for it (a pose, a point, a posture, none: this decides the
-interface handle, the ROS 2 endpoints, the REPL variable, the web marker) and which class
-implements it. The stack loader, the controller's task factory, the interface, the ROS server,
-the REPL and the web page all read the record, so adding a type is one module (the class and
-its record) plus its test: see ``docs/extending.md``.
+A record says what a type is (a task of rows ``A v ≈ b``, bounds on ``v``, or inequality rows
+``h_l <= G v <= h_u`` shared by every level), which YAML keys it takes besides the common ones
+(each with its validation rule and default), which reference the CartesianInterface offers for
+it (a pose, a point, a posture, none: this decides the interface handle, the ROS 2 endpoints,
+the REPL variable, the web marker) and which class implements it. The stack loader, the
+controller's task factory, the interface, the ROS server, the REPL and the web page all read
+the record, so adding a type is one module (the class and its record) plus its test: see
+``docs/extending.md``.
 
 Built-in types are listed in :data:`BUILTIN` (their records live next to their classes, under
 ``cartesio_cli.tasks``, and load on first use); other packages add types through the entry-point
@@ -40,6 +41,8 @@ class TaskKind(StrEnum):
     CENTAURO_STEERING = "CentauroSteering"
     JOINT_LIMITS = "JointLimits"
     VELOCITY_LIMITS = "VelocityLimits"
+    COLLISION_CONSTRAINT = "CollisionConstraint"
+    COLLISION_TASK = "CollisionTask"
 
 
 class Role(StrEnum):
@@ -47,6 +50,12 @@ class Role(StrEnum):
 
     TASK = "task"  # rows A v ≈ b: in a level (soft), or under `constraints` (an equality)
     BOUND = "bound"  # lower/upper bounds on v: under `constraints` only
+    INEQUALITY = "inequality"  # rows h_l <= G v <= h_u shared by every level: `constraints` only
+
+    @property
+    def constraint_only(self) -> bool:
+        """Whether a type of this role may only be listed under ``constraints``."""
+        return self is not Role.TASK
 
 
 class Reference(StrEnum):
@@ -145,6 +154,8 @@ BUILTIN: dict[str, str] = {
     TaskKind.CENTAURO_STEERING: "cartesio_cli.tasks.wheels:STEERING_TYPE",
     TaskKind.JOINT_LIMITS: "cartesio_cli.tasks.limits:JOINT_LIMITS_TYPE",
     TaskKind.VELOCITY_LIMITS: "cartesio_cli.tasks.limits:VELOCITY_LIMITS_TYPE",
+    TaskKind.COLLISION_CONSTRAINT: "cartesio_cli.tasks.collision:CONSTRAINT_TYPE",
+    TaskKind.COLLISION_TASK: "cartesio_cli.tasks.collision:TASK_TYPE",
 }
 _registered: dict[str, TaskType] = {}
 _plugins: dict[str, str] | None = None
