@@ -69,10 +69,23 @@ def server_process(
     """A running server (and the lines it printed); stopped by SIGINT, checked clean."""
     path = folder / "server_stack.yaml"
     path.write_text(yaml.safe_dump(stack))
-    command = [sys.executable, "-m", "cartesio_cli.ros.server", str(path), "--rate", "1000"]
-    command += ["--duration", str(SERVER_LIFETIME), "--domain-id", str(domain_id), *options]
+    arguments = [str(path), "--rate", "1000", "--duration", str(SERVER_LIFETIME), *options]
+    with ros_server(folder, domain_id, *arguments) as (process, lines):
+        yield process, lines
+    output = "".join(lines)
+    assert process.returncode == 0, output
+    assert "timing:" in output, output
+
+
+@contextmanager
+def ros_server(
+    folder: Path, domain_id: int, *arguments: str
+) -> Iterator[tuple[subprocess.Popen[str], list[str]]]:
+    """``python -m cartesio_cli.ros.server ARGUMENTS`` on ``domain_id``, until it says it
+    serves (and the lines it printed); stopped by SIGINT at the end if it still runs."""
+    command = [sys.executable, "-m", "cartesio_cli.ros.server", *arguments]
     process = subprocess.Popen(
-        command,
+        [*command, "--domain-id", str(domain_id)],
         env=ros_env(folder / "log", domain_id),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -103,9 +116,6 @@ def server_process(
                 process.kill()
                 process.wait(5)
         reader.join(5)
-    output = "".join(lines)
-    assert process.returncode == 0, output
-    assert "timing:" in output, output
 
 
 @contextmanager

@@ -7,8 +7,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from ros_harness import PANDA_STACK, connected, home, ros_env, use_ros_env, wait_for
+from ros_harness import PANDA_STACK, connected, home, ros_server, use_ros_env, wait_for
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
@@ -29,34 +27,9 @@ LEASE = 40.0  # s: how long DDS may keep a dead participant's endpoints matched
 @contextmanager
 def bridge(folder: Path, core: str) -> Iterator[subprocess.Popen[str]]:
     """``python -m cartesio_cli.ros.server --attach CORE``, until it says it serves."""
-    command = [sys.executable, "-m", "cartesio_cli.ros.server", "--attach", core]
-    command += ["--domain-id", str(DOMAIN_ID)]
-    process = subprocess.Popen(
-        command,
-        env=ros_env(folder / "log", DOMAIN_ID),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    ready = threading.Event()
-    lines: list[str] = []
-
-    def read() -> None:
-        assert process.stdout is not None
-        for line in process.stdout:
-            lines.append(line)
-            if "server ready" in line:
-                ready.set()
-
-    threading.Thread(target=read, daemon=True).start()
-    try:
-        assert ready.wait(90), "the bridge did not start:\n" + "".join(lines)
+    with ros_server(folder, DOMAIN_ID, "--attach", core) as (process, lines):
         assert f"control process {core}" in "".join(lines)
         yield process
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait(10)
 
 
 def _rate(observer: CoreClient, seconds: float) -> float:
