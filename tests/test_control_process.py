@@ -208,3 +208,30 @@ def test_a_recording_control_process_survives_its_killed_writer(tmp_path: Path) 
         assert core.stop() == 0
     assert (bag / "metadata.yaml").exists() or any(bag.iterdir())
     assert json.dumps(core.timing)
+
+
+def test_a_client_cannot_shrink_shared_memory_under_the_loop(core: CoreProcess) -> None:
+    """A segment that could be shrunk would kill the loop with SIGBUS when it next reads it:
+    every segment's size is sealed, and the loop refuses a queue that is not."""
+    import socket
+
+    from cartesio_cli.memfd import Segment
+    from cartesio_cli.realtime import protocol
+
+    with CoreClient(core.name, "observer") as observer:
+        with pytest.raises(PermissionError):  # our own segments: sealed
+            os.ftruncate(observer._queue.fd, 16)
+        unsealed = os.memfd_create("unsealed", os.MFD_CLOEXEC)
+        os.ftruncate(unsealed, 1 << 16)
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        sock.settimeout(5.0)
+        sock.connect(protocol.address(core.name))
+        protocol.send(sock, {"source": "evil"}, (unsealed,))
+        assert sock.recv(1 << 16) == b""  # refused: the connection is closed, no welcome
+        sock.close()
+        os.close(unsealed)
+        with pytest.raises(ValueError, match="sealed"):
+            fd = os.memfd_create("plain", os.MFD_CLOEXEC)
+            os.ftruncate(fd, 64)
+            Segment.from_fd(fd)
+        assert _ticks_per_second(observer, 0.5) > 500 and observer.running
