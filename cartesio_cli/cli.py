@@ -100,12 +100,14 @@ def _hierarchy(problem: Problem, robot: RobotModel, controller: CartesianInterfa
         branch = tree.add(f"[magenta]level {i}[/] (priority {'highest' if i == 0 else i})")
         for task in level:
             branch.add(_describe(task))
-    if hierarchy.equalities or hierarchy.bounds:
+    if hierarchy.equalities or hierarchy.bounds or hierarchy.inequalities:
         branch = tree.add("[magenta]constraints[/]")
         for task in hierarchy.equalities:
             branch.add(_describe(task) + "  [dim](equality)[/]")
         for label, kind in hierarchy.bounds:
             branch.add(f"[bold]{label}[/]  [cyan]{kind}[/]  [dim](bounds)[/]")
+        for label, kind in hierarchy.inequalities:
+            branch.add(f"[bold]{label}[/]  [cyan]{kind}[/]  [dim](inequality rows)[/]")
     options = problem.solver_options
     tree.add(
         f"[magenta]solver[/] ihqp on {options.back_end}, regularization {options.regularization:g}"

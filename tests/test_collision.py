@@ -323,7 +323,7 @@ def test_a_stack_in_cartesios_plugin_format_loads_unchanged(
     assert hand.radius == pytest.approx(0.05, abs=1e-6) and hand.length == pytest.approx(0.1)
     assert constraint.pairs == [(0, 1)]
     assert frozenset(("panda_link1", "panda_hand")) in constraint.capsules.disabled
-    assert ("Collision", "CollisionConstraint") in ctl.hierarchy().bounds
+    assert ("Collision", "CollisionConstraint") in ctl.hierarchy().inequalities
 
 
 # --------------------------------------------------------------------------- errors

@@ -140,7 +140,8 @@ class IkController(CartesianInterface):
         return Hierarchy(
             [list(level) for level in self.levels],
             list(self.equalities),
-            [(bound.label, bound.kind) for bound in (*self.bounds, *self.inequalities)],
+            [(bound.label, bound.kind) for bound in self.bounds],
+            [(item.label, item.kind) for item in self.inequalities],
         )
 
     def task(self, label: str) -> Task:

@@ -33,12 +33,13 @@ from cartesio_cli.tasks.base import Task
 @dataclass(frozen=True)
 class Hierarchy:
     """What a controller solves, for tools (``cartesio check``, run summaries): the tasks of
-    each priority level (highest first), the equality constraints, and the bounds by
-    ``(label, type)``."""
+    each priority level (highest first), the equality constraints, and the bounds and the
+    inequality constraints (collision avoidance) by ``(label, type)``."""
 
     levels: list[list[Task]]
     equalities: list[Task] = field(default_factory=list)
     bounds: list[tuple[str, str]] = field(default_factory=list)
+    inequalities: list[tuple[str, str]] = field(default_factory=list)
 
     def tasks(self) -> list[Task]:
         """Every task, levels first, then the equalities."""
