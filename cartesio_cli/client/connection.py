@@ -93,27 +93,19 @@ def local_link(
 
 
 def core_link(name: str, description: str | None = None) -> Link:
-    """A link to the running control process ``name``: one client per face (``source``)."""
+    """A link to the running control process ``name``: one shared connection, each face's
+    client tagging its commands with its ``source``."""
     from cartesio_cli.realtime.remote import CoreClient
     from cartesio_cli.runtime.client import CartesianClient, LocalTransport
 
-    clients: dict[str, CoreClient] = {}
-
-    def client_for(source: str) -> CoreClient:
-        if source not in clients:
-            clients[source] = CoreClient(name, source)
-        return clients[source]
+    remote = CoreClient(name, "link")  # fails now, clearly, if there is no such process
 
     def factory(source: str) -> CartesianClient:
-        return CartesianClient(LocalTransport(client_for(source), source=source))
+        return CartesianClient(LocalTransport(remote, source=source))
 
-    def close() -> None:
-        for client in clients.values():
-            client.close()
-        clients.clear()
-
-    first = client_for("link")  # fails now, clearly, if there is no such process
-    return Link(factory, description or f"control process {name}", first.loop.robot, first, [close])
+    return Link(
+        factory, description or f"control process {name}", remote.loop.robot, remote, [remote.close]
+    )
 
 
 def runner_link(runner: RealtimeRunner, description: str = "local controller") -> Link:

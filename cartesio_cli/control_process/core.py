@@ -73,12 +73,18 @@ class Catalog:
 
 def command_of(message: bytes, source: str) -> tuple[Any, Command]:
     """The request id and the :class:`Command` of a queued message (``ValueError`` if it is
-    not a JSON object); the command is checked later, by :meth:`Command.validate`."""
+    not a JSON object); the command is checked later, by :meth:`Command.validate`.
+
+    Its ``source`` tag (the face that sent it, for recordings) is the message's when that is
+    a short printable name, else the client's (``source``)."""
     data = json.loads(message)
     if not isinstance(data, dict):
         raise ValueError("a command must be a JSON object")
     method: Any = data.get("method")  # validate() names a non-string one
     task: Any = data.get("task")
+    tag = data.get("source")
+    if isinstance(tag, str) and 0 < len(tag) <= 64 and tag.isprintable():
+        source = tag
     return data.get("id"), Command(method, task, data.get("args", {}), source)
 
 

@@ -108,7 +108,8 @@ class LoopView:
 class CoreClient:
     """A connection to the control process ``name`` (see the module docstring).
 
-    ``source`` tags this client's commands in recordings (``ros``, ``repl``...).
+    ``source`` tags this client's commands in recordings (``ros``, ``repl``...), unless a
+    command carries its own (one client can serve several faces of a process).
     """
 
     def __init__(self, name: str, source: str = "client", timeout: float = 5.0) -> None:
@@ -188,6 +189,7 @@ class CoreClient:
                 "method": command.method,
                 "task": command.task,
                 "args": command.args,
+                "source": command.source if command.source != "api" else self.source,
             }
             try:
                 data = json.dumps(message, separators=(",", ":"), allow_nan=False).encode()
