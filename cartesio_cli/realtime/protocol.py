@@ -10,7 +10,7 @@ open and carries nothing: each side learns that the other died when it closes.
 On the ring, rows are snapshots (:class:`~cartesio_cli.record.layout.RowEncoder`) and events
 are JSON objects with a type ``t``: ``layout`` (a new row layout), ``string`` (a new string
 code), ``reply`` (a command's outcome, for one client), ``bye`` (the loop stopped cleanly).
-Commands in the queue are JSON objects ``{"id", "method", "task", "args"}``.
+Commands in the queue are JSON objects ``{"id", "method", "task", "args", "source"}``.
 
 The status words of the ring (:data:`STATUS`) are counters the loop updates every tick.
 """
