@@ -315,8 +315,7 @@ def _serve_ros(core_options: Any, config: Any, duration: float | None) -> None:
     """Serve the ROS 2 API until Ctrl-C (or ``duration``): the loop in a control process of
     its own (which records the run), the ROS 2 bridge in this one."""
     from cartesio_cli.realtime.launch import CoreProcess
-    from cartesio_cli.realtime.remote import CoreClient
-    from cartesio_cli.ros.server import CartesianServer, serve
+    from cartesio_cli.ros.server import serve_control_process
 
     def ready(server: Any) -> None:
         tasks = ", ".join(server.bridge.latest.tasks)
@@ -329,11 +328,7 @@ def _serve_ros(core_options: Any, config: Any, duration: float | None) -> None:
     for line in core.ready.get("rt", []):
         console.print(f"real time: {line}")
     try:
-        client = CoreClient(core.name, source="ros")
-        try:
-            serve(CartesianServer.of_core(client, config), None, duration, on_ready=ready)
-        finally:
-            client.close()
+        serve_control_process(core.name, config, duration, ready)
     finally:
         core.stop()
     _print_core_timing(core.timing)

@@ -42,7 +42,6 @@ class Link:
         self.description = description
         self.robot = robot
         self.runner = runner  # the loop's runner API (timing, status): a thread or a process
-        self.core: Any = None  # the control process this link started, if any
         self._closers = list(closers or [])
 
     def client(self, source: str) -> Any:
@@ -88,7 +87,6 @@ def local_link(
         core.stop()
         raise
     link.on_close(core.stop)
-    link.core = core
     return link
 
 

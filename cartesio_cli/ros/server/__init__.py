@@ -260,3 +260,20 @@ def serve(
     if error is not None:
         raise CartesioError(f"the control loop stopped: {type(error).__name__}: {error}")
     return summary
+
+
+def serve_control_process(
+    name: str,
+    config: ServerConfig | None = None,
+    duration: float | None = None,
+    on_ready: Callable[[CartesianServer], None] | None = None,
+) -> TimingSummary:
+    """Be the ROS 2 bridge of the running control process ``name`` (see :func:`serve`): its
+    API on ROS 2 until SIGINT/SIGTERM (or ``duration`` s); the loop keeps running after."""
+    from cartesio_cli.realtime.remote import CoreClient
+
+    client = CoreClient(name, source="ros")
+    try:
+        return serve(CartesianServer.of_core(client, config), None, duration, on_ready)
+    finally:
+        client.close()

@@ -39,7 +39,7 @@ from cartesio_cli.cli_options import (
 from cartesio_cli.entry import run_app
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.source import RobotSource
-from cartesio_cli.ros.server import CartesianServer, ServerConfig, serve
+from cartesio_cli.ros.server import CartesianServer, ServerConfig, serve, serve_control_process
 
 OptionalStackArg = Annotated[
     Path | None,
@@ -110,7 +110,6 @@ def run_server(
         print("timing: " + json.dumps(asdict(summary)), flush=True)
         return
     from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
-    from cartesio_cli.realtime.remote import CoreClient
 
     core = None
     if stack is not None:
@@ -127,11 +126,8 @@ def run_server(
         )
         core = CoreProcess(options).start()
     try:
-        client = CoreClient(core.name if core is not None else str(attach), source="ros")
-        try:
-            summary = serve(CartesianServer.of_core(client, config), None, duration, _print_ready)
-        finally:
-            client.close()
+        name = core.name if core is not None else str(attach)
+        summary = serve_control_process(name, config, duration, _print_ready)
     finally:
         if core is not None:
             core.stop()
