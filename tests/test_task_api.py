@@ -116,27 +116,30 @@ def test_the_repl_variables_offer_every_api_method() -> None:
 
 
 # ---------------------------------------------------------------------- the script
-def _at_rest(task: Any, timeout: float = 10.0) -> None:
-    """Wait until the task's link has stopped (at once offline: no time passes there)."""
+def _at_rest(task: Any, joint_speed: Callable[[], float] | None, timeout: float = 10.0) -> None:
+    """Wait until the whole robot has stopped (``joint_speed()``: its fastest joint, rad/s);
+    at once offline (no time passes there), or without a way to ask."""
+    if joint_speed is None:
+        return
     deadline = time.monotonic() + timeout
-    previous = task.get_current_pose()
-    while time.monotonic() < deadline:
-        time.sleep(0.05)
-        now = task.get_current_pose()
-        if np.abs(now.homogeneous - previous.homogeneous).max() < 1e-8:
-            return
-        previous = now
-    pytest.fail(f"task '{task.name}' still moves after {timeout:g} s")
+    while joint_speed() > 1e-7:
+        if time.monotonic() > deadline:
+            pytest.fail(f"the robot still moves {timeout:g} s after task '{task.name}' reached")
+        time.sleep(0.02)
 
 
-def exercise(task: Any, reference: Reference) -> None:
-    """Call every method of ``reference``'s API on ``task`` and check what each did."""
+def exercise(
+    task: Any, reference: Reference, joint_speed: Callable[[], float] | None = None
+) -> None:
+    """Call every method of ``reference``'s API on ``task`` and check what each did
+    (``joint_speed``: the running robot's fastest joint, to wait for rest)."""
     assert task.kind == STACK[task.name]["type"]
     _every_task(task)
     if reference is Reference.POSE:
         assert task.get_distal_link() == STACK[task.name]["distal_link"]
         base = task.get_base_link()
-        _at_rest(task)  # re-expressed in a moving link, a reference moves with it
+        # re-expressed in a moving link, a reference moves with it (null-space motion too)
+        _at_rest(task, joint_speed)
         before = task.get_pose_reference()[0]
         task.set_base_link("panda_link3")
         assert task.get_base_link() == "panda_link3"
@@ -241,16 +244,23 @@ def test_in_process_handles_do_what_the_api_says(name: str) -> None:
     session.close()
 
 
+def _speed(client: Any) -> float:
+    """The running robot's fastest joint velocity (rad/s, m/s)."""
+    return float(np.abs(client.get_solution()).max())
+
+
 @pytest.mark.parametrize("name", list(TASKS))
 def test_a_threaded_loops_client_does_what_the_api_says(
     threaded: CartesianClient, name: str
 ) -> None:
-    exercise(threaded.get_task(name), TASKS[name])
+    exercise(threaded.get_task(name), TASKS[name], lambda: _speed(threaded))
 
 
 @pytest.mark.parametrize("name", list(TASKS))
 def test_the_repl_variables_do_what_the_api_says(threaded: CartesianClient, name: str) -> None:
-    exercise(make_task_var(threaded.get_task(name), threaded), TASKS[name])
+    exercise(
+        make_task_var(threaded.get_task(name), threaded), TASKS[name], lambda: _speed(threaded)
+    )
 
 
 def test_a_ros_client_does_what_the_api_says(tmp_path: Path) -> None:
@@ -261,4 +271,4 @@ def test_a_ros_client_does_what_the_api_says(tmp_path: Path) -> None:
     use_ros_env(tmp_path, domain_id)
     with server_process(tmp_path, domain_id, STACK), connected(domain_id) as client:
         for name, reference in TASKS.items():
-            exercise(client.get_task(name), reference)
+            exercise(client.get_task(name), reference, lambda: _speed(client))
