@@ -339,16 +339,17 @@ def test_malformed_input_is_rejected_and_the_server_keeps_running(client: RosCli
     )
     posture.publish(JointState(name=["panda_joint42"], position=[0.1]))
     posture.publish(JointState(name=["panda_joint1", "panda_joint2"], position=[0.1]))
-    texts = lambda: " | ".join(m.data for m in errors.wait(1, 5.0))  # noqa: E731
-    assert wait_for(lambda: len(errors.messages) >= 5, 10.0), texts()
-    for expected in (
+    expected = (
         "pose position[0] must be a finite number",
         "is not unit",
         "is in frame 'panda_link3'",
         "unknown joint 'panda_joint42'",
         "2 names but 1 positions",
-    ):
-        assert expected in texts()
+    )
+    # wait for every rejection by its text, not by count: a previous test's rejection may
+    # still be on its way to the errors topic
+    texts = lambda: " | ".join(m.data for _, m in list(errors.messages))  # noqa: E731
+    assert wait_for(lambda: all(e in texts() for e in expected), 10.0), texts()
     client.ros.node.destroy_publisher(reference)
     client.ros.node.destroy_publisher(posture)
 
