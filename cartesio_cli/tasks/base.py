@@ -29,6 +29,12 @@ class StackItem:
         self.label = spec.label
         self.active = spec.active
 
+    def safety_status(self) -> str | None:
+        """What this item's safety rule does at the last tick, as a short sentence naming it
+        (``"Collision: 3 pairs near, closest arm1_7–leg1_3 at 12 mm"``), or None while it does
+        not act. The faces show it: ``/cartesian/heartbeat``, the REPL, the web page."""
+        return None
+
     def _joint_indices(self, names: list[str], key: str) -> list[int]:
         """Velocity indices of joints named by the spec's ``key`` (an error located there)."""
         try:
