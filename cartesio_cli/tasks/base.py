@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -61,6 +61,14 @@ def builtin_type(
     )
 
 
+class VelocityGuard(Protocol):
+    """A rule that scales a task's commanded velocity ``b`` (the singularity rule)."""
+
+    def scale(self, A: np.ndarray, b: np.ndarray) -> float:
+        """The factor for this tick's ``b``, given the task's rows ``A``."""
+        ...
+
+
 class Task(StackItem, ABC):
     """A task of ``full_size`` rows, solved for joint velocities ``v`` (size nv).
 
@@ -70,6 +78,8 @@ class Task(StackItem, ABC):
         A = J[rows] (masked joints zeroed),   b = v_ff[rows] + (lambda / dt) * gains * e[rows]
 
     ``lambda`` keeps CartesI/O's meaning: the fraction of the error corrected in one period.
+    A task with a ``velocity_guard`` then scales ``b`` by the guard's factor (the singularity
+    rule of :mod:`cartesio_cli.tasks.singularity`); tasks without one pay nothing.
 
     Once bound to a level (:meth:`bind`), a task that keeps every row and every joint fills
     ``J`` in the level's matrix directly: ``J`` *is* ``A`` then. A task whose Jacobian never
@@ -81,6 +91,8 @@ class Task(StackItem, ABC):
     full_size = 0
     #: Whether ``J`` is set once, at construction (``compute`` only fills ``e``).
     constant_jacobian: ClassVar[bool] = False
+    #: Scales ``b`` each tick when set (see :class:`VelocityGuard`).
+    velocity_guard: VelocityGuard | None = None
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
@@ -187,6 +199,8 @@ class Task(StackItem, ABC):
             scaled *= self.lambda_ / dt
             scaled += self.v_ff
             np.take(scaled, self.rows, out=b)
+        if self.velocity_guard is not None:
+            b *= self.velocity_guard.scale(self.A, b)
 
     def _assemble_rows(self) -> None:
         """``A = J[rows]`` with the masked joints' columns zeroed."""

@@ -11,6 +11,12 @@ from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.stack.registry import Key, Reference, TaskKind
 from cartesio_cli.tasks.base import builtin_type
 from cartesio_cli.tasks.link import LinkTask, link_keys
+from cartesio_cli.tasks.singularity import (
+    SINGULARITY_KEYS,
+    SingularityGuard,
+    check_singularity_keys,
+    link_guard,
+)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -21,6 +27,9 @@ class CartesianTask(LinkTask):
     The error is expressed in the base frame: position ``p_ref - p`` and orientation
     ``log3(R_ref Rᵀ)`` (the rotation vector from the current to the reference orientation),
     scaled by ``orientation_gain``.
+
+    With ``lower_singularity_threshold`` and ``hard_stop_singularity_threshold`` its velocity
+    toward a singularity is slowed down and stopped (:mod:`cartesio_cli.tasks.singularity`).
     """
 
     kind = TaskKind.CARTESIAN
@@ -41,14 +50,22 @@ class CartesianTask(LinkTask):
         self._ref_position, self._ref_rotation = np.zeros(3), np.eye(3)
         self.reference = self.current_pose()
         self.velocity_reference = self.v_ff  # the feed-forward twist, written by the interface
+        self.velocity_guard: SingularityGuard | None = link_guard(self, self.base_id)
 
     def set_base(self, base_link: str) -> None:
         """Express the task in another base link, keeping the reference still in the world."""
         new_id = self.check_link("base_link", base_link)
+        guard = link_guard(self, new_id)  # another chain of joints
         robot = self.robot
         world_ref = robot.pose(self.base_id, -1) * self.reference
         self.base_id, self.base_link = new_id, base_link
         self.reference = robot.pose(new_id, -1).actInv(world_ref)
+        self.velocity_guard = guard
+
+    def safety_status(self) -> str | None:
+        """Says the task is slowed down or stopped near a singularity, while it is."""
+        guard = self.velocity_guard
+        return guard.status(self.label) if guard is not None and self.active else None
 
     def reset_reference(self) -> None:
         self.reference = self.current_pose()
@@ -78,6 +95,8 @@ TASK_TYPE = builtin_type(
         "orientation_gain": Key(
             lambda v, k: rules.number(v, k, 0.0), 1.0, "gain of the angular rows"
         ),
+        **SINGULARITY_KEYS,
     },
     summary="a link's 6-D pose relative to a base link",
+    check=check_singularity_keys,
 )

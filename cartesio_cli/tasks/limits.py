@@ -16,6 +16,13 @@ from cartesio_cli.tasks.base import StackItem, builtin_type, floating_base_mask
 
 #: Fastest joint velocity limit a stack may set (rad/s, m/s): a wheel at 100 rad/s is fast.
 MAX_JOINT_VELOCITY = 1e3
+#: A joint this close to its (shrunk) limit, or past it, is "held" there (rad or m): the
+#: damper brings a joint pressed on its limit within 1 mrad in a few periods.
+HELD_DISTANCE = 1e-3
+#: Most joint names a status sentence lists ("... and 3 more").
+HELD_NAMES_SHOWN = 3
+#: Largest joint-limit margin a stack may give (rad or m); each joint's range bounds it too.
+MAX_MARGIN = math.pi
 
 
 class BoundConstraint(StackItem):
@@ -33,7 +40,17 @@ class BoundConstraint(StackItem):
 
 
 class JointLimitsConstraint(BoundConstraint):
-    """Keep joint positions within limits: ``s (q_min - q)/dt <= v <= s (q_max - q)/dt``."""
+    """Keep joint positions within limits shrunk by ``margin`` (MoveIt Servo's
+    ``joint_limit_margins``): with ``q̲ = q_min + margin``, ``q̄ = q_max − margin`` and
+    ``s = bound_scaling``, the velocity damper::
+
+        s (q̲ − q)/dt <= v <= s (q̄ − q)/dt
+
+    A joint inside the margin (it started there) is not pushed out: the bound toward its
+    limit becomes ``min(s (q_max − q)/dt, 0)`` (it may not go further; beyond the limit
+    itself it is driven back as without a margin) and the bound away is unchanged, so
+    ``lb <= ub`` always (the margin is less than half of every range).
+    """
 
     kind = TaskKind.JOINT_LIMITS
 
@@ -50,18 +67,65 @@ class JointLimitsConstraint(BoundConstraint):
             self.q_lower[iv], self.q_upper[iv] = lo, hi
         self.v_idx = robot.limited_v
         self.q_idx = robot.limited_q
+        self.margin: float = spec.params["margin"]
+        self._check_margin()
+        #: Joints within :data:`HELD_DISTANCE` of their shrunk limit (or past it) at the last
+        #: tick, by velocity index.
+        self.held = np.zeros(0, dtype=int)
+
+    def _check_margin(self) -> None:
+        """The margin must leave every limited joint some range: less than half of it."""
+        if self.margin <= 0.0:
+            return
+        iv = self.v_idx
+        half = (self.q_upper[iv] - self.q_lower[iv]) / 2
+        narrow = np.flatnonzero(self.margin >= half)
+        if len(narrow):
+            k = int(narrow[0])
+            joint = self.robot.dof_names[iv[k]]
+            lo, hi = self.q_lower[iv[k]], self.q_upper[iv[k]]
+            raise self.spec.error(
+                f"margin ({self.margin:g}) must be smaller than half the range of joint "
+                f"'{joint}' ([{lo:g}, {hi:g}]: {half[k]:g})",
+                "margin",
+            )
 
     def apply(self, lb: np.ndarray, ub: np.ndarray, dt: float) -> None:
         q = self.robot.q[self.q_idx]
         s = self.spec.params["bound_scaling"] / dt
-        iv = self.v_idx
-        lower, upper = self.q_lower[iv], self.q_upper[iv]
-        lower -= q
-        lower *= s
+        iv, margin = self.v_idx, self.margin
+        lower, upper = self.q_lower[iv], self.q_upper[iv]  # copies (fancy indexing)
+        lower -= q  # the distances to the limits, signed: lower < 0 < upper within them
         upper -= q
+        if margin > 0.0:
+            self._record_held(lower + margin, upper - margin)
+            # Inside the margin the bound toward the limit is min(s·distance to the limit,
+            # 0): zero within the limit, pushed back beyond it as without a margin.
+            np.minimum(lower + margin, np.maximum(lower, 0.0), out=lower)
+            np.maximum(upper - margin, np.minimum(upper, 0.0), out=upper)
+        else:
+            self._record_held(lower, upper)
+        lower *= s
         upper *= s
         lb[iv] = np.maximum(lb[iv], lower, out=lower)
         ub[iv] = np.minimum(ub[iv], upper, out=upper)
+
+    def _record_held(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Note the joints at (or past) their shrunk limits: ``lower``/``upper`` are the
+        signed distances to them."""
+        self.held = self.v_idx[(lower >= -HELD_DISTANCE) | (upper <= HELD_DISTANCE)]
+
+    def safety_status(self) -> str | None:
+        """Names the joints held at their limit margin (or limit) at the last tick."""
+        if not (self.active and len(self.held)):
+            return None
+        names = [self.robot.dof_names[i] for i in self.held]
+        shown = ", ".join(names[:HELD_NAMES_SHOWN])
+        if len(names) > HELD_NAMES_SHOWN:
+            shown += f" and {len(names) - HELD_NAMES_SHOWN} more"
+        what = "limit margin" if self.margin > 0 else "limit"
+        held = f"held at its {what}" if len(names) == 1 else f"held at their {what}s"
+        return f"{self.label}: {shown} {held}"
 
 
 class VelocityLimitsConstraint(BoundConstraint):
@@ -128,9 +192,20 @@ BOUND_SCALING = Key(
 )
 
 
-def _limits_type(implementation: type[BoundConstraint], *, limits: Key, summary: str) -> TaskType:
-    """The record of a limits constraint: its ``limits`` key and :data:`BOUND_SCALING`."""
-    keys = {"limits": limits, "bound_scaling": BOUND_SCALING}
+def _margin(value: Any, key: str) -> float:
+    return rules.number(value, f"{key} (rad or m)", 0.0, MAX_MARGIN)
+
+
+def _limits_type(
+    implementation: type[BoundConstraint],
+    *,
+    limits: Key,
+    summary: str,
+    extra: dict[str, Key] | None = None,
+) -> TaskType:
+    """The record of a limits constraint: its ``limits`` key, :data:`BOUND_SCALING` and any
+    ``extra`` keys."""
+    keys = {"limits": limits, "bound_scaling": BOUND_SCALING, **(extra or {})}
     return builtin_type(implementation, Reference.NONE, summary=summary, keys=keys)
 
 
@@ -138,6 +213,14 @@ JOINT_LIMITS_TYPE = _limits_type(
     JointLimitsConstraint,
     limits=Key(_position_limits, {}, "joint -> [min, max] overriding the URDF's"),
     summary="joint position limits as velocity bounds",
+    extra={
+        "margin": Key(
+            _margin,
+            0.0,
+            "joints stop this far short of their limits (rad or m; MoveIt Servo's"
+            " joint_limit_margins)",
+        )
+    },
 )
 VELOCITY_LIMITS_TYPE = _limits_type(
     VelocityLimitsConstraint,
