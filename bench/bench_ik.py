@@ -19,7 +19,8 @@ Run:  .venv/bin/python bench/bench_ik.py [--ticks 2000] [--json out.json] [--pro
       [--collision] [--problems ...]
 
 ``--stacks`` adds the compute time of every shipped stack's 1 kHz control tick (median, p99);
-``--collision`` the cost of CENTAURO's collision constraint with 10 and 50 active pairs.
+``--collision`` the cost of CENTAURO's collision constraint with 10 and 50 active pairs, against
+mink's CollisionAvoidanceLimit on the same scene (``--problems`` with no name: only that).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import functools
 import gc
 import io
 import json
@@ -730,58 +732,202 @@ COLLISION_HEAD = ["neck_1", "velodyne_motor", "d435_head_motor", "D435_head_came
                   "D435i_camera_link"]  # fmt: skip
 
 
-def time_collision(ticks: int) -> list[dict[str, Any]]:
-    """Per-tick cost of CENTAURO's CollisionConstraint (geometry, pair search and rows) along
-    a motion of both arms (sinusoids of 0.4 rad on every arm joint, 1.5 s period):
-    ``fill()`` alone, and the whole IK solve with and without it.
+#: The motion of both arms: sinusoids of this amplitude (rad) on every arm joint, period (ticks).
+ARM_AMPLITUDE, ARM_PERIOD = 0.4, 1500
+COLLISION_SAFETY, COLLISION_GAIN = 0.02, 0.1  # d_s (m) and bound_scaling, both frameworks
+COLLISION_WARMUP = 50
+CARTESIO_CAPSULES = "own capsules"
 
-    Rows: no constraint; influence 0.1 m (CartesI/O's example: the pairs near at each
-    tick); influence 0.5 m with ``max_pairs`` 10 and 50 (more than 50 pairs are then within
-    it at every tick, so ``max_pairs`` sets the number of active rows). The cyclic garbage
-    collector is paused.
-    """
-    rows = []
-    base = _centauro_collision_stack(10)
-    reference = IkController(_robot("centauro"), problem_from_dict(base), 1e-3)
-    arm = [reference.robot.dof_index(j) for j in reference.robot.joint_names if "j_arm" in j]
-    phase = np.linspace(0.0, np.pi, len(arm))
-    for influence, pairs in ((0.0, None), (0.1, 50), (0.5, 10), (0.5, 50)):
-        stack = _centauro_collision_stack(pairs or 10)
+
+class CartesioCollisionRow:
+    """cartesio's CENTAURO collision stack (influence ``d_i``, at most ``max_pairs`` rows;
+    no collision constraint if ``max_pairs`` is None) along ``motion``: ``tick(i)`` times
+    ``fill()`` (pair search and rows, after the kinematics) and the whole IK solve."""
+
+    def __init__(self, influence: float, max_pairs: int | None, motion: np.ndarray) -> None:
+        stack = _centauro_collision_stack(max_pairs or 10)
         stack["Collision"]["influence_distance"] = influence or 0.1
-        if pairs is None:
+        if max_pairs is None:
             stack["constraints"] = ["JointLimits", "VelocityLimits"]
-        ctl = IkController(_robot("centauro"), problem_from_dict(stack), 1e-3)
-        r = ctl.robot
-        fill, solve, active = np.empty(ticks), np.empty(ticks), np.empty(ticks)
-        gc.collect()
-        gc.disable()
-        try:
-            for i in range(ticks):
-                q = r.q_home.copy()
-                q[np.array(arm) + 1] += 0.4 * np.sin(2 * np.pi * i / 1500 + phase)
-                r.update(q)
-                if ctl.inequalities:
-                    c = ctl.inequalities[0]
-                    start = time.perf_counter()
-                    active[i] = c.fill(ctl.G, ctl.h_l, ctl.h_u, 1e-3, i)
-                    fill[i] = time.perf_counter() - start
-                start = time.perf_counter()
-                ctl.solve()
-                solve[i] = time.perf_counter() - start
-        finally:
-            gc.enable()
-        rows.append(
+        self.influence, self.max_pairs, self.motion = influence, max_pairs, motion
+        self.controller = IkController(_robot("centauro"), problem_from_dict(stack), DT)
+        self.constraint = self.controller.inequalities[0] if max_pairs else None
+        self.reset()
+
+    def reset(self) -> None:
+        self.fill: list[float] = []
+        self.solve: list[float] = []
+        self.active: list[int] = []
+        self.narrow: list[int] = []
+
+    @property
+    def link_pairs(self) -> list[tuple[str, str]]:
+        assert self.constraint is not None
+        links = self.constraint.capsules.links
+        return [(links[i], links[j]) for i, j in self.constraint.pairs]
+
+    def tick(self, i: int) -> None:
+        ctl = self.controller
+        ctl.robot.update(self.motion[i])
+        if self.constraint is not None:
+            start = time.perf_counter()
+            self.active.append(self.constraint.fill(ctl.G, ctl.h_l, ctl.h_u, DT, i))
+            self.fill.append(time.perf_counter() - start)
+            # the pairs of its Verlet list (their distances computed together; not timed)
+            self.narrow.append(self.constraint.query._candidates.size)
+        start = time.perf_counter()
+        ctl.solve()
+        self.solve.append(time.perf_counter() - start)
+
+
+def _arm_motion(ticks: int) -> tuple[RobotModel, np.ndarray]:
+    """CENTAURO's configurations (ticks × nq) along the arm motion, from home, clipped 1 mrad
+    inside the joint limits (``j_arm2_2`` would pass its upper limit: mink's configuration
+    limit then has no solution, cartesio's caps the bound)."""
+    robot = _robot("centauro")
+    joints = [robot.model.joints[robot.model.getJointId(n)] for n in robot.joint_names]
+    arm = [j for n, j in zip(robot.joint_names, joints, strict=True) if "j_arm" in n]
+    iq, iv = np.array([j.idx_q for j in arm]), np.array([j.idx_v for j in arm])
+    phase = np.linspace(0.0, np.pi, iq.size)
+    motion = np.tile(robot.q_home, (ticks, 1))
+    for i in range(ticks):
+        motion[i, iq] += ARM_AMPLITUDE * np.sin(2 * np.pi * i / ARM_PERIOD + phase)
+    motion[:, iq] = np.clip(motion[:, iq], robot.q_lower[iv] + 1e-3, robot.q_upper[iv] - 1e-3)
+    return robot, motion
+
+
+def _run_interleaved(rows: Sequence[Any], ticks: int, block: int) -> None:
+    """Warm every row up, then run them interleaved in blocks of ``block`` ticks (row A
+    ``block`` ticks, row B, ..., repeat) so that load from other processes lands on all."""
+    for row in rows:
+        for i in range(min(COLLISION_WARMUP, ticks)):
+            row.tick(i)
+        row.reset()
+    gc.collect()
+    gc.disable()
+    try:
+        for start in range(0, ticks, block):
+            for row in rows:
+                for i in range(start, min(start + block, ticks)):
+                    row.tick(i)
+    finally:
+        gc.enable()
+
+
+def _us(values: Sequence[float], q: float) -> float:
+    return float(np.percentile(values, q) * 1e6) if len(values) else 0.0
+
+
+def time_collision(ticks: int, block: int = 100) -> list[dict[str, Any]]:
+    """Per-tick cost of CENTAURO's collision avoidance along a motion of both arms
+    (sinusoids of 0.4 rad on every arm joint, 1.5 s period, kept inside the joint limits),
+    cartesio against mink on the same robot, pairs and configurations; all rows interleaved
+    in blocks of ``block`` ticks after a warm-up, cyclic GC paused.
+
+    cartesio (capsules, one per link): no constraint; influence 0.1 m (CartesI/O's example:
+    the pairs near at each tick); influence 0.5 m with ``max_pairs`` 10 and 50 (more than 50
+    pairs are then within it at every tick, so ``max_pairs`` sets the number of rows).
+    ``fill()`` alone and the whole IK solve.
+
+    mink (:mod:`collision_peer`), on each of its geometries: no limit (once); the same
+    d_s and d_i (0.1 m and 0.5 m; mink has no ``max_pairs``: every pair within d_i is a
+    row); and the d_i at which 10 and 50 pairs are within it (median over the motion).
+    ``compute_qp_inequalities`` alone and ``solve_ik``.
+    """
+    import collision_peer as peer  # bench/ is on sys.path when run as a script
+
+    robot, motion = _arm_motion(ticks)
+    cartesio = {
+        key: CartesioCollisionRow(influence, pairs, motion)
+        for key, (influence, pairs) in {
+            "none": (0.0, None), "0.1": (0.1, 50), "10": (0.5, 10), "50": (0.5, 50),
+        }.items()
+    }  # fmt: skip
+    config = robot.config
+    v_max = robot.v_max
+    velocities = {n: float(v_max[robot.dof_index(n)]) for n in robot.joint_names}
+    with tempfile.TemporaryDirectory() as tmp:
+        urdf = _kinematic_urdf(config, Path(tmp))
+        models = {
+            g: peer.scene(urdf, config.floating_base, dict(config.mujoco), g)
+            for g in peer.GEOMETRIES
+        }
+    mink_rows: list[tuple[str, str, Any]] = []  # (geometry, cartesio row compared, row)
+    samples = range(0, ticks, max(1, ticks // 30))
+    for geometry, model in models.items():
+        qmap = QposMap(robot, model)
+        qpos = np.array([qmap.to_mujoco(q, model.qpos0) for q in motion])
+        peer_row = functools.partial(
+            peer.MinkCollisionRow, model, qpos, safety=COLLISION_SAFETY, gain=COLLISION_GAIN,
+            velocities=velocities, dt=DT, damping=DAMPING,
+        )  # fmt: skip
+        if not mink_rows:
+            mink_rows.append(("", "none", peer_row([], influence=0.1, collision=False)))
+        near = peer_row(cartesio["0.1"].link_pairs, influence=0.1)
+        within = peer_row(cartesio["50"].link_pairs, influence=0.5)
+        mink_rows += [(geometry, "0.1", near), (geometry, "0.5", within)]
+        pairs = within.collision.geom_id_pairs
+        for k in ("10", "50"):
+            influence = peer.influence_for(model, pairs, [qpos[i] for i in samples], int(k))
+            tuned = peer_row(cartesio["50"].link_pairs, influence=influence)
+            mink_rows.append((geometry, k, tuned))
+    rows: list[Any] = [*cartesio.values(), *(r for _, _, r in mink_rows)]
+    _run_interleaved(rows, ticks, block)
+
+    report = []
+    for key, c in cartesio.items():
+        report.append(
             {
-                "influence_m": influence,
-                "active_pairs": 0 if pairs is None else int(np.median(active)),
-                "pairs_checked": len(ctl.inequalities[0].pairs) if ctl.inequalities else 0,
-                "constraint_median_us": float(np.median(fill) * 1e6) if pairs else 0.0,
-                "constraint_p99_us": float(np.percentile(fill, 99) * 1e6) if pairs else 0.0,
-                "solve_median_us": float(np.median(solve) * 1e6),
-                "solve_p99_us": float(np.percentile(solve, 99) * 1e6),
+                "framework": "cartesio",
+                "geometry": CARTESIO_CAPSULES,
+                "influence_m": c.influence,
+                "max_pairs": c.max_pairs,
+                "active_pairs": int(np.median(c.active)) if c.active else 0,
+                "pairs_checked": len(c.constraint.pairs) if c.constraint else 0,
+                "narrow_phase_pairs": int(np.median(c.narrow)) if c.narrow else 0,
+                "constraint_median_us": _us(c.fill, 50),
+                "constraint_p99_us": _us(c.fill, 99),
+                "solve_median_us": _us(c.solve, 50),
+                "solve_p99_us": _us(c.solve, 99),
+                "versus": key,
             }
         )
-    return rows
+    for geometry, versus, m in mink_rows:
+        types = peer.geometry_types(m.model, m.collision.geom_id_pairs) if m.collision else {}
+        report.append(
+            {
+                "framework": "mink",
+                "geometry": peer.GEOMETRIES[geometry][0] if geometry else "",
+                "geom_types": types,
+                "influence_m": m.influence if m.collision else 0.0,
+                "max_pairs": None,
+                "active_pairs": int(np.median(m.active)) if m.active else 0,
+                "pairs_checked": m.pairs_checked,
+                "narrow_phase_pairs": int(np.median(m.narrow)) if m.narrow else 0,
+                "constraint_median_us": _us(m.constraint, 50),
+                "constraint_p99_us": _us(m.constraint, 99),
+                "solve_median_us": _us(m.solve, 50),
+                "solve_p99_us": _us(m.solve, 99),
+                "versus": versus,
+            }
+        )
+    _collision_ratios(report)
+    return report
+
+
+def _collision_ratios(report: list[dict[str, Any]]) -> None:
+    """Each row's marginal cost (its IK solve − its framework's solve without collision) and
+    its ratios to the cartesio row named by ``versus``."""
+    reference = {r["versus"]: r for r in report if r["framework"] == "cartesio"}
+    reference["0.5"] = reference["50"]  # mink at d_i 0.5 m: every pair within it
+    bare = {r["framework"]: r["solve_median_us"] for r in report if not r["pairs_checked"]}
+    for r in report:
+        r["marginal_median_us"] = r["solve_median_us"] - bare[r["framework"]]
+    for r in report:
+        c = reference[r["versus"]]
+        for key in ("constraint_median_us", "solve_median_us", "marginal_median_us"):
+            ratio_key = key.removesuffix("_median_us") + "_ratio"
+            r[ratio_key] = r[key] / c[key] if c[key] > 0 else None
 
 
 def _robot(name: str) -> RobotModel:
@@ -799,7 +945,8 @@ def _centauro_collision_stack(max_pairs: int) -> dict[str, Any]:
         "VelocityLimits": {"type": "VelocityLimits"},
         "Collision": {
             "type": "CollisionConstraint",
-            "distance_threshold": 0.02,
+            "distance_threshold": COLLISION_SAFETY,
+            "bound_scaling": COLLISION_GAIN,
             "influence_distance": 0.5,
             "max_pairs": max_pairs,
             "whitelist": COLLISION_ARMS,
@@ -809,18 +956,44 @@ def _centauro_collision_stack(max_pairs: int) -> dict[str, Any]:
 
 
 def print_collision(rows: list[dict[str, Any]], console: Console) -> None:
-    table = Table(title="CENTAURO collision constraint (arms vs legs, pelvis, torso, arms)")
-    for column in ("influence m", "active pairs (median)", "pairs checked",
-                   "constraint median us", "constraint p99 us", "IK solve median us",
-                   "IK solve p99 us"):  # fmt: skip
-        table.add_column(column, justify="right")
+    table = Table(
+        title="CENTAURO collision avoidance, cartesio vs mink (same pairs and configurations; "
+        "µs; marginal = solve − its framework's solve without; × = ratio to the cartesio row)"
+    )
+    for column in ("framework", "geometry", "d_i m", "cap", "active", "checked", "narrow",
+                   "constr p50", "constr p99", "solve p50", "solve p99", "marginal",
+                   "× constr", "× solve", "× marginal", "vs cartesio"):  # fmt: skip
+        table.add_column(column, justify="left" if column in ("framework", "geometry") else "right")
+
+    def ratio(value: float | None) -> str:
+        return "" if value is None else f"{value:.2f}"
+
+    names = {"none": "none", "0.1": "d_i 0.1", "0.5": "50 rows", "10": "10 rows", "50": "50 rows"}
+    last: tuple[str, str] | None = None
     for r in rows:
+        if last and (r["framework"], r["geometry"]) != last:
+            table.add_section()
+        last = (r["framework"], r["geometry"])
         table.add_row(
-            f"{r['influence_m']:g}", str(r["active_pairs"]), str(r["pairs_checked"]),
-            f"{r['constraint_median_us']:.1f}", f"{r['constraint_p99_us']:.1f}",
+            r["framework"], r["geometry"], f"{r['influence_m']:.3g}", str(r["max_pairs"] or "—"),
+            str(r["active_pairs"]), str(r["pairs_checked"]), str(r["narrow_phase_pairs"]),
+            f"{r['constraint_median_us']:.0f}", f"{r['constraint_p99_us']:.0f}",
             f"{r['solve_median_us']:.0f}", f"{r['solve_p99_us']:.0f}",
+            f"{r['marginal_median_us']:.0f}",
+            ratio(r["constraint_ratio"]), ratio(r["solve_ratio"]), ratio(r["marginal_ratio"]),
+            names[r["versus"]],
         )  # fmt: skip
     console.print(table)
+    console.print(
+        "cartesio: one capsule per link (its own fit), influence d_i, at most 'cap' rows (the "
+        "closest); mink: MuJoCo geoms of the backend's model (meshes: convex hulls of the URDF "
+        "collision meshes; file boxes: the robot file's primitive boxes; MJ capsules: capsules "
+        "MuJoCo fits to the meshes; wrist balls stay meshes and wheels cylinders in the last "
+        "two), every pair within d_i is a row (no cap; its rows at the tuned "
+        "d_i have 10 / 50 within it); narrow = pairs whose distance is computed per tick "
+        "(cartesio: its Verlet list, vectorised; mink: its broadphase survivors, one "
+        "mj_geomDistance call each)."
+    )
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -863,8 +1036,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         print_stacks(stacks, console)
     collision: list[dict[str, Any]] = []
     if args.collision:
-        console.log(f"collision constraint: {args.ticks} ticks per row")
-        collision = time_collision(args.ticks)
+        console.log(f"collision avoidance, cartesio vs mink: {args.ticks} ticks per row")
+        collision = time_collision(args.ticks, args.block)
         print_collision(collision, console)
     if args.json:
         report: dict[str, Any] = {"meta": metadata(args), "results": [asdict(r) for r in results]}
