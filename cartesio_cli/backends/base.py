@@ -16,6 +16,7 @@ import numpy as np
 if TYPE_CHECKING:
     import pinocchio as pin
 
+    from cartesio_cli.robot.collision import Obstacle
     from cartesio_cli.stack.scene import SceneObject
 
 
@@ -90,6 +91,10 @@ class SimulatedBackend(Backend, Protocol):
 
     def contact_bodies(self, other: str = "world") -> set[str]:
         """The bodies touching ``other``."""
+        ...
+
+    def show_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        """Simulate exactly these run-time obstacles (solid, fixed in the world) from now on."""
         ...
 
 

@@ -28,9 +28,11 @@ import pinocchio as pin
 
 from cartesio_cli.backends.base import RobotState
 from cartesio_cli.backends.mujoco_home import FREE_JOINT_NAME, home_ctrl, home_state
+from cartesio_cli.backends.mujoco_obstacles import ObstacleSlots
 from cartesio_cli.backends.mujoco_options import MujocoOptions
 from cartesio_cli.backends.mujoco_scene import build_scene
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.collision import Obstacle
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.scene import SceneObject, scene_objects_from_list
 
@@ -207,6 +209,7 @@ class MujocoBackend:
         self._geom_body_names = [
             self.model.body(int(b)).name for b in self.model.geom_bodyid
         ]  # contact bookkeeping runs every step: no name lookups there
+        self._obstacles = ObstacleSlots(self.model, self.data)
         self.reset()
 
     # ------------------------------------------------------------------ construction
@@ -297,9 +300,14 @@ class MujocoBackend:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.qpos_home
         self.data.ctrl[:] = self.ctrl_home
+        self._obstacles.restore()
         mujoco.mj_forward(self.model, self.data)
         if self._track_contacts:
             self._contacts = self._sum_contacts(self.data)
+
+    def show_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        """Simulate exactly these run-time obstacles (solid, drawn) from the next step on."""
+        self._obstacles.show(obstacles)
 
     def read(self) -> RobotState:
         """Measured q, v (Pinocchio layout) and every sensor by name."""

@@ -46,6 +46,7 @@ from cartesio_cli.backends.mujoco_home import (
     WORLD_CONTYPE,
     place_home,
 )
+from cartesio_cli.backends.mujoco_obstacles import add_obstacle_slots
 from cartesio_cli.backends.mujoco_options import MujocoOptions
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.resources import resolve_uri
@@ -436,6 +437,7 @@ def build_scene(
     _add_sensors(spec, options)
     _add_world(spec, options)
     _add_objects(spec, objects, options)
+    add_obstacle_slots(spec, options)
     spec.add_key(name=HOME_KEY, qpos=[0.0] * _spec_nq(spec), ctrl=[0.0] * len(spec.actuators))
     model = spec.compile()
     place_home(model, home, floating_base, base_height)

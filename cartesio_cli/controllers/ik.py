@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from cartesio_cli.errors import CartesioError
@@ -11,8 +13,13 @@ from cartesio_cli.solver.hqp import HierarchicalQp, HqpResult, LevelProblem
 from cartesio_cli.stack.problem import Problem, TaskSpec
 from cartesio_cli.stack.registry import Role
 from cartesio_cli.stack.scene import SceneObject, scene_objects_from_list
-from cartesio_cli.tasks.base import Task
-from cartesio_cli.tasks.collision import InequalityConstraint, SceneUser
+from cartesio_cli.tasks.base import StackItem, Task
+from cartesio_cli.tasks.collision import (
+    WITNESSES_SHOWN,
+    CollisionAvoidance,
+    InequalityConstraint,
+    SceneUser,
+)
 from cartesio_cli.tasks.factory import TaskFactory
 from cartesio_cli.tasks.limits import BoundConstraint
 
@@ -105,6 +112,29 @@ class IkController(CartesianInterface):
         self.tick = 0
         self._give_scene(robot, problem)
         self._register_tasks(self.tasks)
+
+    def _scene_users(self) -> list[CollisionAvoidance]:
+        """The items that avoid obstacles (collision constraints and tasks)."""
+        items = (*self.tasks.values(), *self.inequalities)
+        return [item for item in items if isinstance(item, CollisionAvoidance)]
+
+    def _safety_items(self) -> list[StackItem]:
+        return [*self.tasks.values(), *self.inequalities, *self.bounds]
+
+    def fixed_obstacle_names(self) -> set[str]:
+        return {o.name for user in self._scene_users() for o in user.fixed_obstacles}
+
+    def _obstacles_changed(self) -> None:
+        obstacles = self.get_obstacles()
+        for user in self._scene_users():
+            user.set_runtime_obstacles(obstacles)
+
+    def safety_status(self) -> list[str]:
+        return [text for item in self._safety_items() if (text := item.safety_status())]
+
+    def collision_witnesses(self) -> list[dict[str, Any]]:
+        pairs = [pair for user in self._scene_users() for pair in user.witnesses()]
+        return sorted(pairs, key=lambda pair: pair["distance"])[:WITNESSES_SHOWN]
 
     def _give_scene(self, robot: RobotModel, problem: Problem) -> None:
         """Hand the robot file's and the stack's scene objects to the items that avoid them

@@ -13,20 +13,22 @@ from __future__ import annotations
 
 import time as _time
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
-from cartesio_cli.errors import unknown_name_error
+from cartesio_cli.errors import CartesioError, unknown_name_error
 from cartesio_cli.faults import FaultLog
 from cartesio_cli.interface.clock import reached
 from cartesio_cli.interface.handles import TaskHandle, make_handle
 from cartesio_cli.interface.planning import InlinePlanner, Planner
+from cartesio_cli.robot.collision import Obstacle
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.solver.hqp import HqpResult
 from cartesio_cli.stack.problem import Problem
+from cartesio_cli.stack.shapes import MAX_RUNTIME_OBSTACLES, moved
 from cartesio_cli.tasks.base import Task
 
 
@@ -67,6 +69,7 @@ class CartesianInterface(ABC):
         # Advances the control loop by one tick when nothing else drives it (offline runs):
         # then wait_reach() waits in control time instead of wall-clock time.
         self.driver: Callable[[], object] | None = None
+        self._obstacles: dict[str, Obstacle] = {}  # run-time obstacles, by name
 
     def _register_tasks(self, tasks: dict[str, Task]) -> None:
         for label, task in tasks.items():
@@ -147,6 +150,73 @@ class CartesianInterface(ABC):
                 return False
             _time.sleep(min(self.dt, 0.001))
         return True
+
+    # ------------------------------------------------------------------ environment
+    def add_obstacle(self, shape: Obstacle) -> None:
+        """Avoid one more obstacle from now on (collision items with no ``obstacles`` list).
+
+        Its name must be new: neither a run-time obstacle's nor a ``scene:`` object's or an
+        ``environment`` shape's of the stack (those are the stack's, fixed)."""
+        if shape.name in self._obstacles:
+            raise CartesioError(
+                f"obstacle '{shape.name}' exists already (update_obstacle moves it)"
+            )
+        if shape.name in self.fixed_obstacle_names():
+            raise CartesioError(
+                f"obstacle name '{shape.name}' is taken by the stack's scene or environment"
+            )
+        if len(self._obstacles) >= MAX_RUNTIME_OBSTACLES:
+            raise CartesioError(
+                f"too many run-time obstacles (at most {MAX_RUNTIME_OBSTACLES}): remove some"
+            )
+        self._obstacles[shape.name] = shape
+        self._obstacles_changed()
+
+    def update_obstacle(self, name: str, pose: Any) -> None:
+        """Move a run-time obstacle to a scene ``pose`` (``[x, y, z]``, ``+ rpy`` or
+        ``+ [qw, qx, qy, qz]``); its shape stays."""
+        self._obstacles[name] = moved(self._obstacle(name), pose, f"obstacle '{name}' pose")
+        self._obstacles_changed()
+
+    def remove_obstacle(self, name: str) -> None:
+        """Stop avoiding a run-time obstacle."""
+        self._obstacle(name)
+        del self._obstacles[name]
+        self._obstacles_changed()
+
+    def get_obstacles(self) -> list[Obstacle]:
+        """The run-time obstacles, in the order they were added."""
+        return list(self._obstacles.values())
+
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        """Replace every run-time obstacle (a controller taking over from another)."""
+        self._obstacles = {o.name: o for o in obstacles}
+        self._obstacles_changed()
+
+    def fixed_obstacle_names(self) -> set[str]:
+        """Names of the stack's own obstacles (none unless a collision item avoids some)."""
+        return set()
+
+    def _obstacle(self, name: str) -> Obstacle:
+        try:
+            return self._obstacles[name]
+        except KeyError:
+            raise unknown_name_error("obstacle", name, list(self._obstacles)) from None
+
+    def _obstacles_changed(self) -> None:
+        """Hand the run-time obstacles to whatever avoids them (implementations)."""
+        return None
+
+    # ------------------------------------------------------------------ safety
+    def safety_status(self) -> list[str]:
+        """What each safety rule (collision, singularity, joint-limit margin) does at the
+        last tick, one sentence per rule that acts; empty when none does."""
+        return []
+
+    def collision_witnesses(self) -> list[dict[str, Any]]:
+        """The closest pairs of the collision items at the last tick (link names, distance,
+        witness points in the world), for faces that draw them."""
+        return []
 
     def _unique_handles(self) -> list[TaskHandle]:
         return list({id(h): h for h in self._handles.values()}.values())

@@ -32,7 +32,7 @@ from cartesio_cli.errors import CartesioError
 from cartesio_cli.record.layout import Layout, RowEncoder, StringTable, layout_for
 from cartesio_cli.record.ring import Ring
 from cartesio_cli.robot.description import viewer_urdf
-from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.commands import QUERIES, Command
 from cartesio_cli.runtime.snapshot import Snapshot, take_snapshot
 
 STORAGES = ("mcap", "sqlite3")
@@ -288,8 +288,10 @@ class Recorder:
 
     def on_command(self, time_: float, command: Command, error: str | None) -> None:
         """Command listener of the loop (called on the control thread when applied)."""
-        if command.method == "record_transition" and command.task is None:
+        if command.task is None and command.method == "record_transition":
             return  # recorded as the transition it announces (record_transition)
+        if command.task is None and command.method in QUERIES:
+            return  # changes nothing: a replay need not ask again
         tick = int(self.loop.ticks) if self.loop is not None else 0
         self._event(
             {

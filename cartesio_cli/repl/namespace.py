@@ -12,7 +12,7 @@ import pinocchio as pin
 from rich.console import Console as RichConsole
 from rich.text import Text
 
-from cartesio_cli.repl.status import status_table
+from cartesio_cli.repl.status import safety_table, status_table
 from cartesio_cli.repl.tasks import PoseTaskVar, TaskVar, make_task_var
 
 CHEAT_SHEET = (
@@ -25,6 +25,8 @@ CHEAT_SHEET = (
     ("settings", 'T.base_link = "link"   T.mode = "velocity"   T.active = False   T.gain = 0.1'),
     ("posture", "Postural.posture   Postural.set(joint=value)   Postural.move(joint=delta)"),
     ("global", "status()  stop()  reset()  wait()  state()  tasks  client  tb()  help(T.move)"),
+    ("safety", 'safety()  obstacle("ball", "sphere", at=[x, y, z], radius=0.05)'),
+    ("", 'move_obstacle("ball", [x, y, z])  remove_obstacle("ball")'),
     ("raw", "T.set_pose_reference(SE3(...)), T.get_task_state(), ... (the CartesianInterface)"),
 )
 
@@ -73,12 +75,41 @@ class Helpers:
             )
         )
 
+    def obstacle(
+        self, name: str, type: str = "sphere", at: Any = (0.0, 0.0, 0.0), **size: Any
+    ) -> None:
+        """Avoid an obstacle from now on: ``obstacle("ball", "sphere", at=[0.5, 0, 0.3],
+        radius=0.05)``; also ``"box"`` (``size=[x, y, z]``), ``"capsule"``/``"cylinder"``
+        (``radius=, length=``) and ``"plane"``. ``at``: ``[x, y, z]``, ``+ [r, p, y]`` or
+        ``+ [qw, qx, qy, qz]``."""
+        pose = [float(v) for v in np.asarray(at, dtype=float).ravel()]
+        self.client.add_obstacle({"name": name, "type": type, "pose": pose, **_plain(size)})
+
+    def move_obstacle(self, name: str, at: Any) -> None:
+        """Move a run-time obstacle (``at`` as in :meth:`obstacle`)."""
+        self.client.update_obstacle(name, [float(v) for v in np.asarray(at).ravel()])
+
+    def remove_obstacle(self, name: str) -> None:
+        """Stop avoiding a run-time obstacle."""
+        self.client.remove_obstacle(name)
+
+    def safety(self) -> None:
+        """Which safety rule acts, the run-time obstacles and the closest pairs."""
+        self.console.print(safety_table(self.client.get_safety()))
+
     def commands(self) -> None:
         """The cheat sheet."""
         for heading, line in CHEAT_SHEET:
             text = Text(f"{heading:<10}", style="bold")
             text.append(line)
             self.console.print(text, highlight=False)
+
+
+def _plain(values: dict[str, Any]) -> dict[str, Any]:
+    """Sizes as JSON numbers (NumPy arrays and scalars become lists and floats)."""
+    return {
+        k: [float(x) for x in np.ravel(v)] if np.ndim(v) else float(v) for k, v in values.items()
+    }
 
 
 def build_namespace(client: Any, extras: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -88,7 +119,18 @@ def build_namespace(client: Any, extras: dict[str, Any] | None = None) -> dict[s
     namespace["SE3"] = pin.SE3
     tasks: dict[str, TaskVar] = {}
     helpers = Helpers(client, tasks, console)
-    for name in ("status", "state", "stop", "reset", "wait", "commands"):
+    for name in (
+        "status",
+        "state",
+        "stop",
+        "reset",
+        "wait",
+        "commands",
+        "safety",
+        "obstacle",
+        "move_obstacle",
+        "remove_obstacle",
+    ):
         namespace[name] = getattr(helpers, name)
     namespace.update(client=client, tasks=tasks, keys=_keys_helper(client, tasks))
     namespace.update(extras or {})

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from rich import box
 from rich.table import Table
@@ -47,4 +49,23 @@ def status_table(snapshot: Snapshot) -> Table:
             _position(task),
             _error(task),
         )
+    return table
+
+
+def safety_table(report: dict[str, Any]) -> Table:
+    """The safety report (:func:`cartesio_cli.runtime.safety.safety_report`) as a table:
+    what acts, then the closest pairs, then the run-time obstacles."""
+    status = report.get("status") or ["no safety rule acts"]
+    table = Table(
+        title="\n".join(status), title_justify="left", box=box.SIMPLE_HEAD, pad_edge=False
+    )
+    for column in ("pair / obstacle", "distance / shape", "where (m)"):
+        table.add_column(column)
+    for pair in report.get("pairs", []):
+        mark = "[red]held[/] " if pair.get("held") else ""
+        where = " ".join(f"{v:+.3f}" for v in pair["point_a"])
+        table.add_row(f"{pair['a']} – {pair['b']}", f"{mark}{pair['distance'] * 1e3:.1f} mm", where)
+    for obstacle in report.get("obstacles", []):
+        where = " ".join(f"{v:+.3f}" for v in obstacle["pose"][:3])
+        table.add_row(obstacle["name"], obstacle["type"], where)
     return table

@@ -22,6 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
 
 from cartesio_cli.robot.description import viewer_urdf
 from cartesio_cli.ros import names
@@ -36,6 +37,7 @@ from cartesio_cli.ros.conversions import (
     state_msg,
     twist_msg,
 )
+from cartesio_cli.ros.obstacles import ObstacleTopic, SafetyPoller, collision_markers
 from cartesio_cli.ros.tf import TfTree
 from cartesio_cli.runtime.snapshot import Snapshot
 from cartesio_cli.stack.registry import Reference
@@ -117,6 +119,9 @@ class SnapshotPublisher:
         self.tf = create(TFMessage, names.TF, TF_QOS)
         self.tf_static = create(TFMessage, names.TF_STATIC, STATIC_QOS)
         self.description = create(String, names.ROBOT_DESCRIPTION, STATIC_QOS)
+        self.collision_markers = create(MarkerArray, names.COLLISION_MARKERS, DEPTH)
+        self.safety = SafetyPoller(bridge)
+        self.obstacles = ObstacleTopic(node, bridge)
         self.task_topics: dict[str, dict[str, Any]] = {}
         for task in bridge.latest.tasks.values():
             topic = lambda leaf, t=task.name: names.task_topic(t, leaf)  # noqa: E731
@@ -191,10 +196,18 @@ class SnapshotPublisher:
         if self._tasks_every.due(tick):
             self._publish_tasks(snapshot, stamp)
         now = time.monotonic()
+        if self.safety.poll(now):
+            self._publish_safety(stamp)
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + self._heartbeat_period
             self.heartbeat.publish(self._heartbeat(snapshot, stamp))
             self._drain_errors()
+
+    def _publish_safety(self, stamp: Any) -> None:
+        report = self.safety.latest
+        self.obstacles.sync(report.get("obstacles", []))
+        if self.collision_markers.get_subscription_count() > 0:
+            self.collision_markers.publish(collision_markers(report, stamp))
 
     def _publish_tasks(self, snapshot: Snapshot, stamp: Any) -> None:
         world = names.tf_frame(names.WORLD_FRAME)
@@ -251,6 +264,7 @@ class SnapshotPublisher:
             velocity_limit_violations=int(stats.velocity_violations),
             faults=int(runner.loop.faults.count),
             last_fault=safe_text(runner.loop.faults.last),
+            safety=[safe_text(line) for line in self.safety.latest.get("status", [])],
         )
         msg.header.stamp = stamp
         return msg

@@ -320,6 +320,24 @@ class CartesianClient:
         """Swap the running controller implementation."""
         return str(self.call(Command("load_controller", None, {"name": name})))
 
+    def add_obstacle(self, shape: dict[str, Any]) -> None:
+        """Avoid one more obstacle: ``{name, type, size | radius [, length], pose}``
+        (:mod:`cartesio_cli.stack.shapes`)."""
+        self.call(Command("add_obstacle", None, {"shape": shape}))
+
+    def update_obstacle(self, name: str, pose: Sequence[float]) -> None:
+        """Move a run-time obstacle to ``pose`` (``[x, y, z]``, ``+ rpy`` or ``+ wxyz``)."""
+        self.call(Command("update_obstacle", None, {"name": name, "pose": [*map(float, pose)]}))
+
+    def remove_obstacle(self, name: str) -> None:
+        """Stop avoiding a run-time obstacle."""
+        self.call(Command("remove_obstacle", None, {"name": name}))
+
+    def get_safety(self) -> dict[str, Any]:
+        """What the safety rules do, the run-time obstacles and the closest pairs
+        (:func:`cartesio_cli.runtime.safety.safety_report`)."""
+        return dict(self.transport.call(Command("get_safety"), self.timeout))
+
     def wait_until(self, condition: Any, timeout: float, interval: float = 0.0) -> bool:
         """Wait until ``condition(snapshot)`` holds (True) or ``timeout`` passes (False).
 

@@ -32,6 +32,7 @@ from cartesio_cli.interface.handles import (
     MAX_WEIGHT,
 )
 from cartesio_cli.stack.loader import load_problem
+from cartesio_cli.stack.shapes import checked_pose, checked_shape, obstacle_from_dict
 
 
 @dataclass(frozen=True)
@@ -139,7 +140,15 @@ GLOBAL_METHODS: dict[str, dict[str, Arg]] = {
     "set_module": {"name": _NAME, "enabled": _BOOL},
     # A behaviour's state machine changed state (for the recording; the robot is untouched).
     "record_transition": {"machine": _NAME, "source": _NAME, "target": _NAME, "event": _NAME},
+    # Run-time obstacles (cartesio_cli.stack.shapes: one shape format everywhere).
+    "add_obstacle": {"shape": Arg(checked_shape)},
+    "update_obstacle": {"name": _NAME, "pose": Arg(checked_pose)},
+    "remove_obstacle": {"name": _NAME},
+    # What the safety rules do, the obstacles and the closest pairs (read only).
+    "get_safety": {},
 }
+#: Global commands that only read: not recorded, not replayed.
+QUERIES = frozenset({"get_safety"})
 
 
 def pose_to_dict(pose: pin.SE3) -> dict[str, list[float]]:
@@ -214,7 +223,7 @@ class Command:
         """
         task = self.task or ""
         args = dict(self.args)
-        if "pose" in args:
+        if "pose" in args and self.task is not None:  # a global one is a scene pose
             args["pose"] = _checked_pose(args["pose"])
         if "waypoints" in args:
             args["waypoints"] = [
@@ -224,6 +233,8 @@ class Command:
             args["twist"] = np.asarray(args["twist"], dtype=float)
         if self.method == "load_controller":
             args["stack"] = load_problem(args["stack"]) if args.get("stack") else None
+        if self.method == "add_obstacle":
+            args["shape"] = obstacle_from_dict(args["shape"], "shape", unit=True)
         return args
 
     def to_json(self) -> str:

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from cartesio_cli.backends.base import Backend
+from cartesio_cli.backends.base import Backend, simulation_of
 from cartesio_cli.controllers.registry import controller_class
 from cartesio_cli.errors import CartesioError, unknown_name_error
 from cartesio_cli.faults import FaultLog
@@ -21,6 +21,7 @@ from cartesio_cli.interface.planning import Planner, chain
 from cartesio_cli.interface.targets import TargetSchedule
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.runtime.commands import Command, CommandQueue
+from cartesio_cli.runtime.safety import OBSTACLE_COMMANDS, safety_report
 from cartesio_cli.solver.hqp import HqpResult
 from cartesio_cli.stack.problem import Problem
 from cartesio_cli.validation import quote
@@ -191,6 +192,14 @@ class ControlLoop:
                 for listener in self.transition_listeners:
                     listener(self.time, **args)
                 return None
+            if command.method in OBSTACLE_COMMANDS:
+                getattr(self.controller, command.method)(**args)
+                simulation = simulation_of(self.backend)
+                if simulation is not None:
+                    simulation.show_obstacles(self.controller.get_obstacles())
+                return None
+            if command.method == "get_safety":
+                return safety_report(self.controller)
             return self.load_controller(str(args["name"]), args.get("stack")).name
         handle = self.controller.get_task(command.task)
         method = getattr(handle, command.method, None)
@@ -243,6 +252,7 @@ class ControlLoop:
         controller.driver = self.controller.driver
         controller.faults = self.faults
         controller.planner = self.planner
+        controller.set_obstacles(self.controller.get_obstacles())
         self.controller = controller
         self.schedule = None  # the targets belonged to the previous controller's tasks
         return controller

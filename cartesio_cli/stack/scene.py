@@ -20,6 +20,7 @@ from typing import Any
 from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.validation import (
     MAX_COORDINATE,
+    UNIT_TOLERANCE,
     boolean,
     choice,
     mapping,
@@ -30,7 +31,13 @@ from cartesio_cli.validation import (
 )
 from cartesio_cli.validation import name as checked_name
 
-__all__ = ["OBJECT_TYPES", "SceneObject", "rpy_to_quat", "scene_objects_from_list"]
+__all__ = [
+    "OBJECT_TYPES",
+    "SceneObject",
+    "parse_pose",
+    "rpy_to_quat",
+    "scene_objects_from_list",
+]
 
 OBJECT_TYPES = ("box", "table")
 OBJECT_KEYS = ("name", "type", "size", "mass", "friction", "pose", "fixed", "rgba")
@@ -83,8 +90,13 @@ def rpy_to_quat(roll: float, pitch: float, yaw: float) -> Quat:
     )
 
 
-def _parse_pose(value: object, what: str) -> tuple[Vec3, Quat]:
-    """``[x, y, z]``, ``[x, y, z, roll, pitch, yaw]`` or ``[x, y, z, qw, qx, qy, qz]``."""
+def parse_pose(value: object, what: str, unit: bool = False) -> tuple[Vec3, Quat]:
+    """``[x, y, z]``, ``[x, y, z, roll, pitch, yaw]`` or ``[x, y, z, qw, qx, qy, qz]``.
+
+    A quaternion is normalised; with ``unit`` it must already be unit (norm within
+    :data:`~cartesio_cli.validation.UNIT_TOLERANCE` of 1: run-time input, where a
+    non-unit one is more likely a mistake than a shorthand).
+    """
     v = numbers(value, what, (3, 6, 7))
     if len(v) == 6:
         quat = rpy_to_quat(v[3], v[4], v[5])
@@ -92,6 +104,11 @@ def _parse_pose(value: object, what: str) -> tuple[Vec3, Quat]:
         norm = math.sqrt(sum(q * q for q in v[3:]))
         if norm < 1e-9:
             raise CartesioError(f"{what} must end with a non-zero quaternion, got {quote(value)}")
+        if unit and abs(norm - 1.0) > UNIT_TOLERANCE:
+            raise CartesioError(
+                f"{what} must end with a unit quaternion [qw, qx, qy, qz], got {quote(value)} "
+                f"(norm {norm:.4g})"
+            )
         quat = (v[3] / norm, v[4] / norm, v[5] / norm, v[6] / norm)
     else:
         quat = (1.0, 0.0, 0.0, 0.0)
@@ -133,7 +150,7 @@ class SceneObject:
         checked_keys(m, obj, OBJECT_KEYS)
         base = cls(name=m["name"])
         sx, sy, sz = numbers(m.get("size", base.size), f"{obj} size", (3,), 0.0, low_open=True)
-        pos, quat = _parse_pose(m.get("pose", [0.0, 0.0, 0.0]), f"{obj} pose")
+        pos, quat = parse_pose(m.get("pose", [0.0, 0.0, 0.0]), f"{obj} pose")
         r, g, b, a = numbers(m.get("rgba", base.rgba), f"{obj} rgba", (4,), 0.0, 1.0)
         return cls(
             name=base.name,

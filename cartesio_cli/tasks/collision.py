@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
-import pinocchio as pin
 
 from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError, close_matches
@@ -31,7 +30,8 @@ from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.robot.resources import resolve_uri
 from cartesio_cli.stack.problem import TaskSpec
 from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
-from cartesio_cli.stack.scene import SceneObject, checked_keys, numbers
+from cartesio_cli.stack.scene import SceneObject
+from cartesio_cli.stack.shapes import obstacle_from_dict, rotation_of
 from cartesio_cli.tasks.base import StackItem, Task, builtin_type
 
 #: Smallest safety distance (m): at 0 the normal between touching shapes is undefined.
@@ -44,10 +44,12 @@ MAX_INFLUENCE = 2.0
 DEFAULT_INFLUENCE_MARGIN = 0.05
 #: Most rows a collision type may add to the QP.
 MAX_PAIRS = 1000
+#: A pair this close to its safety distance (m) is reported as held there.
+HELD_MARGIN = 1e-4
+#: Closest pairs a face is given to draw (witness segments).
+WITNESSES_SHOWN = 20
 #: Most entries of a pair or link list.
 MAX_LIST = 10_000
-ENVIRONMENT_TYPES = ("box", "sphere", "capsule", "cylinder", "plane")
-ENVIRONMENT_KEYS = ("name", "type", "size", "radius", "length", "pose")
 _PATTERN = re.compile(r"[.*+?\[\](){}|^$\\]")
 _ROS_FIND = re.compile(r"\$\((?:rospack\s+find|find)\s+([^)\s]+)\)")
 
@@ -140,40 +142,9 @@ def _names(value: Any, key: str) -> list[str] | None:
     return [rules.name(item, f"{key}[{i}] (an object name)") for i, item in enumerate(items)]
 
 
-def _rotation(quat: tuple[float, float, float, float]) -> tuple[tuple[float, ...], ...]:
-    w, x, y, z = quat
-    matrix = pin.Quaternion(w, x, y, z).toRotationMatrix()
-    return tuple(tuple(float(v) for v in row) for row in matrix)
-
-
-def _environment_shape(value: Any, what: str) -> Obstacle:
-    """One ``environment`` entry: ``{name, type, size | radius [, length], pose}``."""
-    m = rules.mapping(value, what)
-    if "name" not in m:
-        raise CartesioError(f"{what} needs a 'name', got {rules.quote(value)}")
-    name = rules.name(m["name"], f"{what} name")
-    shape = f"environment shape {rules.quote(name)}"
-    checked_keys(m, shape, ENVIRONMENT_KEYS)
-    kind = rules.choice(m.get("type"), f"{shape} type", ENVIRONMENT_TYPES)
-    # The pose as a scene object's (same rules and messages): [x y z], + rpy or + quaternion.
-    placed = SceneObject.from_dict({"name": name, "pose": m.get("pose", [0.0, 0.0, 0.0])})
-    needs = {"box": ("size",), "sphere": ("radius",), "plane": ()}.get(kind, ("radius", "length"))
-    for key in ENVIRONMENT_KEYS[2:5]:
-        if key in m and key not in needs:
-            raise CartesioError(f"{shape}: a {kind} takes no '{key}'")
-        if key not in m and key in needs:
-            raise CartesioError(f"{shape}: a {kind} needs '{key}'")
-    size: tuple[float, ...] = (0.0, 0.0, 0.0)
-    if "size" in m:
-        size = numbers(m["size"], f"{shape} size", (3,), 0.0, low_open=True)
-    radius = rules.positive(m["radius"], f"{shape} radius", 100.0) if "radius" in m else 0.0
-    length = rules.positive(m["length"], f"{shape} length", 100.0) if "length" in m else 0.0
-    return Obstacle(name, kind, placed.pos, _rotation(placed.quat), size, radius, length)
-
-
 def _environment(value: Any, key: str) -> list[Obstacle]:
     items = rules.sequence(value, key, 0, rules.MAX_ITEMS)
-    shapes = [_environment_shape(item, f"{key}[{i}]") for i, item in enumerate(items)]
+    shapes = [obstacle_from_dict(item, f"{key}[{i}]") for i, item in enumerate(items)]
     names = [s.name for s in shapes]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
@@ -245,6 +216,7 @@ class CollisionAvoidance:
 
     spec: TaskSpec
     robot: RobotModel
+    label: str
 
     def _setup(self, spec: TaskSpec, robot: RobotModel) -> None:
         p = spec.params
@@ -266,7 +238,9 @@ class CollisionAvoidance:
         self.pairs = self._self_pairs()
         self.env_links = self._env_links()
         self.environment: list[Obstacle] = list(p["environment"])
-        self.obstacles: list[Obstacle] = []
+        self.fixed_obstacles: list[Obstacle] = []  # the scene's and the environment's
+        self.runtime_obstacles: list[Obstacle] = []  # added through the API
+        self.obstacles: list[Obstacle] = []  # all of them
         self.query = CollisionQuery(
             self.capsules, self.pairs, self.env_links, [], self.influence, self.max_pairs
         )
@@ -385,8 +359,19 @@ class CollisionAvoidance:
                         "obstacles",
                         suggestions=close_matches(name, [*scene, *own]),
                     )
-        self.obstacles = chosen
-        self.query.set_obstacles(chosen)
+        self.fixed_obstacles = chosen
+        self._update_query()
+
+    def set_runtime_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        """Avoid these run-time obstacles too (``add_obstacle``…), unless the ``obstacles``
+        key names what to avoid: then only the scene objects and shapes it lists."""
+        self.runtime_obstacles = [] if self.spec.params["obstacles"] is not None else [*obstacles]
+        self._update_query()
+
+    def _update_query(self) -> None:
+        self.obstacles = [*self.fixed_obstacles, *self.runtime_obstacles]
+        if not self.query.move_obstacles(self.obstacles):  # moved only: no rebuild
+            self.query.set_obstacles(self.obstacles)
 
     # ------------------------------------------------------------------ reports
     def active_pairs(self) -> list[tuple[str, str, float]]:
@@ -395,11 +380,44 @@ class CollisionAvoidance:
         names = active.names()
         return [(*names[k], float(active.distance[k])) for k in active.closest_first()]
 
+    def witnesses(self, most: int = WITNESSES_SHOWN) -> list[dict[str, Any]]:
+        """The ``most`` closest pairs of the last tick, for faces that draw them: link
+        names, signed distance (m), the witness points on both surfaces (world) and whether
+        the pair is held at the safety distance."""
+        active = self.query.active
+        names = active.names()
+        a, b = active.point_a, active.point_b
+        return [
+            {
+                "a": names[k][0],
+                "b": names[k][1],
+                "distance": float(active.distance[k]),
+                "point_a": [float(x) for x in a[k]],
+                "point_b": [float(x) for x in b[k]],
+                "held": bool(active.distance[k] <= self.safety + HELD_MARGIN),
+            }
+            for k in active.closest_first()[:most]
+        ]
+
+    def safety_status(self) -> str | None:
+        """Says how many pairs are near and which is closest, while any is within the
+        influence distance."""
+        active = self.query.active
+        if active.count == 0:
+            return None
+        k = int(active.closest_first()[0])
+        a, b = active.names()[k]
+        held = int(np.count_nonzero(active.distance[: active.count] <= self.safety + HELD_MARGIN))
+        near = f"{active.count} pair{'s' if active.count > 1 else ''} near"
+        at_limit = f", {held} at the safety distance" if held else ""
+        distance_mm = 1e3 * float(active.distance[k])
+        return f"{self.label}: {near}{at_limit}, closest {a}–{b} at {distance_mm:.0f} mm"
+
 
 def scene_obstacle(obj: SceneObject) -> Obstacle:
     """A scene object as an obstacle: a box at its centre; a table as the box of its whole
     extent (floor to top: the space under a table top is not for the robot either)."""
-    rotation = _rotation(obj.quat)
+    rotation = rotation_of(obj.quat)
     if obj.kind == "table":
         lift = np.asarray(rotation) @ np.array([0.0, 0.0, obj.size[2] / 2])
         centre = tuple(float(c) for c in np.add(obj.pos, lift))
@@ -422,7 +440,7 @@ class InequalityConstraint(StackItem):
         raise NotImplementedError
 
 
-class CollisionConstraint(InequalityConstraint, CollisionAvoidance):
+class CollisionConstraint(CollisionAvoidance, InequalityConstraint):
     r"""Velocity damper on the distance of every pair closer than the influence distance.
 
     For a pair ``(a, b)`` at signed distance ``d`` with witness points ``p_a``, ``p_b`` on
@@ -460,7 +478,7 @@ class CollisionConstraint(InequalityConstraint, CollisionAvoidance):
         return k
 
 
-class CollisionTask(Task, CollisionAvoidance):
+class CollisionTask(CollisionAvoidance, Task):
     """Soft repulsion of every pair closer than the influence distance (in a level).
 
     Row ``k`` (one per near pair, unused rows zero) is ``ḋ_k = nᵀ(J_b(p_b) − J_a(p_a)) v``

@@ -8,6 +8,7 @@ back from the latest snapshot, so they show the controller's state whoever chang
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -196,12 +197,14 @@ class StatusPanel:
         """Show ``message`` until the next one."""
         self.message = message
 
-    def sync(self, snapshot: Snapshot) -> None:
-        """Refresh from a snapshot."""
+    def sync(self, snapshot: Snapshot, safety: Sequence[str] = ()) -> None:
+        """Refresh from a snapshot and the safety rules that act (one line each)."""
         text = (
             f"**{snapshot.controller}** controller · t = {snapshot.time:.1f} s · "
             f"solver {snapshot.solver_status}"
         )
+        for line in safety:
+            text += f"  \n⚠ {line}"
         if self.message:
             text += f"  \n{self.message}"
         if text != self._shown:

@@ -28,6 +28,7 @@ from cartesio_cli.viz.kinematics import FrameKinematics
 from cartesio_cli.viz.markers import TaskMarker
 from cartesio_cli.viz.panels import PosturalPanel, StatusPanel, TaskPanel
 from cartesio_cli.viz.robot_view import RobotView
+from cartesio_cli.viz.safety_view import SafetyView
 from cartesio_cli.viz.sender import Sender
 
 REFRESH_PERIOD = 1.0 / 20.0  # s
@@ -175,6 +176,7 @@ class Page:
         self.markers: dict[str, TaskMarker] = {}
         self.panels: dict[str, TaskPanel] = {}
         self.postural: dict[str, PosturalPanel] = {}
+        self.safety = SafetyView(server, client)
         self._build(snapshot)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="cartesio-web", daemon=True)
@@ -232,7 +234,9 @@ class Page:
                 self.panels[name].sync(task)
             elif name in self.postural:
                 self.postural[name].sync(task)
-        self.status.sync(snapshot)
+        if hasattr(self.client, "get_safety"):
+            self.safety.refresh()
+        self.status.sync(snapshot, self.safety.status)
 
     def _run(self) -> None:
         while not self._stop.wait(REFRESH_PERIOD):

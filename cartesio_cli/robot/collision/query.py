@@ -71,6 +71,13 @@ class Obstacle:
         return np.asarray(self.rotation, dtype=float)[:, 2]
 
 
+def _segment(obstacle: Obstacle) -> np.ndarray:
+    """The ends (2 × 3) of a sphere's (a point) or a capsule's axis segment."""
+    centre, axis = np.asarray(obstacle.position, dtype=float), obstacle.axis
+    half = 0.5 * obstacle.length if obstacle.kind == "capsule" else 0.0
+    return np.array([centre - half * axis, centre + half * axis])
+
+
 @dataclass
 class ActivePairs:
     """The pairs found by :meth:`CollisionQuery.update`, in no particular order (see
@@ -157,6 +164,8 @@ class CollisionQuery:
         self.rebuilds = 0  # Verlet-list rebuilds so far
         self._self_pairs = list(pairs)
         self._env_links = list(env_links)
+        self._coal_capsules: dict[int, Any] = {}  # robot capsule index -> coal shape
+        self._coal_frames: dict[int, np.ndarray] = {}  # ... and its frame in its joint's
         self.set_obstacles(obstacles)
 
     # ------------------------------------------------------------------ setup
@@ -175,9 +184,7 @@ class CollisionQuery:
         coal_pairs: list[tuple[int, Obstacle]] = []
         for obstacle in self.obstacles:
             if obstacle.kind in ("sphere", "capsule"):
-                centre, axis = np.asarray(obstacle.position, dtype=float), obstacle.axis
-                half = 0.5 * obstacle.length if obstacle.kind == "capsule" else 0.0
-                ends.append(lengthen(np.array([[centre - half * axis, centre + half * axis]])))
+                ends.append(lengthen(np.array([_segment(obstacle)])))
                 joint.append(np.zeros(1, dtype=int))
                 radius.append(np.array([obstacle.radius]))
                 for i in self._env_links:
@@ -214,6 +221,52 @@ class CollisionQuery:
         self._drift = SKIN / (2.0 * np.sqrt(3.0))  # largest coordinate move of a centre
         self._candidates = np.zeros(0, dtype=int)
 
+    def move_obstacles(self, obstacles: list[Obstacle]) -> bool:
+        """Take new poses of the same obstacles (same names, shapes and order) without a
+        rebuild; False (nothing changed) if they are not the same, then use
+        :meth:`set_obstacles`."""
+        same = [
+            (old.name, old.kind, old.size, old.radius, old.length)
+            == (new.name, new.kind, new.size, new.radius, new.length)
+            for old, new in zip(self.obstacles, obstacles, strict=False)
+        ]
+        if len(obstacles) != len(self.obstacles) or not all(same):
+            return False
+        capsule = len(self.model.links)
+        plane_rows = np.arange(len(self._plane_capsule)).reshape(-1, len(self._env_links) or 1)
+        coal_rows = np.arange(len(self._coal_capsule)).reshape(-1, len(self._env_links) or 1)
+        planes = coals = 0
+        for old, new in zip(self.obstacles, obstacles, strict=True):
+            if new.kind in ("sphere", "capsule"):
+                if new != old:
+                    ends = lengthen(np.array([_segment(new)]))[0]  # (2 ends, 3)
+                    self._local[:, :, capsule] = ends.T
+                capsule += 1
+            elif new.kind == "plane":
+                if new != old and self._env_links:
+                    self._plane_origin[plane_rows[planes]] = new.position
+                    self._plane_normal[plane_rows[planes]] = new.axis
+                planes += 1
+            else:
+                if new != old and self._env_links:
+                    self._move_coal(coal_rows[coals], new)
+                coals += 1
+        self.obstacles = list(obstacles)
+        return True
+
+    def _move_coal(self, rows: Any, obstacle: Obstacle) -> None:
+        import coal
+
+        rotation = np.asarray(obstacle.rotation, dtype=float)
+        position = np.asarray(obstacle.position, dtype=float)
+        for k in rows:
+            self._coal_obstacle[k] = (
+                self._coal_obstacle[k][0],
+                coal.Transform3s(rotation, position),
+            )
+        self._coal_centre[rows] = position
+        self._coal_rotation[rows] = rotation
+
     def _setup_planes(self, planes: list[tuple[int, Obstacle]], offset: int) -> None:
         self._plane_capsule = np.array([i for i, _ in planes], dtype=int)
         self._plane_origin = np.array([o.position for _, o in planes], dtype=float).reshape(-1, 3)
@@ -249,22 +302,27 @@ class CollisionQuery:
             ],
             dtype=float,
         )
-        model = self.model
-        self._coal_capsules: dict[int, Any] = {}
-        self._coal_frames: dict[int, np.ndarray] = {}
-        for i in set(self._coal_capsule.tolist()):
-            a, b = model.local[i, 0, :3], model.local[i, 1, :3]
-            axis = b - a
-            length = float(np.linalg.norm(axis))
-            self._coal_capsules[i] = coal.Capsule(float(model.radius[i]), length)
-            # [Rᵀ; t] of the capsule's own frame (z along the segment) in its joint's frame
-            z = axis / length
-            x = np.cross(np.eye(3)[int(np.argmin(np.abs(z)))], z)
-            x /= np.linalg.norm(x)
-            self._coal_frames[i] = np.vstack([np.column_stack([x, np.cross(z, x), z]).T, a + b])
-            self._coal_frames[i][3] *= 0.5
+        # The robot's capsules as coal shapes: they never change, so they are made once (a
+        # run-time obstacle added or moved must not cost milliseconds).
+        for i in set(self._coal_capsule.tolist()) - set(self._coal_capsules):
+            self._coal_capsules[i], self._coal_frames[i] = self._coal_capsule_of(i)
         self._coal_request = coal.DistanceRequest()
         self._coal_result = coal.DistanceResult()
+
+    def _coal_capsule_of(self, i: int) -> tuple[Any, np.ndarray]:
+        """Capsule ``i`` as a coal shape and the ``[Rᵀ; t]`` of its own frame (z along the
+        segment) in its joint's frame."""
+        import coal
+
+        model = self.model
+        a, b = model.local[i, 0, :3], model.local[i, 1, :3]
+        axis = b - a
+        length = float(np.linalg.norm(axis))
+        z = axis / length
+        x = np.cross(np.eye(3)[int(np.argmin(np.abs(z)))], z)
+        x /= np.linalg.norm(x)
+        frame = np.vstack([np.column_stack([x, np.cross(z, x), z]).T, 0.5 * (a + b)])
+        return coal.Capsule(float(model.radius[i]), length), frame
 
     def _rebuild(self, centres: np.ndarray) -> None:
         """The Verlet list: the pairs whose bounding spheres are within influence + skin."""

@@ -19,3 +19,4 @@ uint64 position_limit_violations  # ticks x joints beyond their position limits
 uint64 velocity_limit_violations  # ticks x joints beyond their velocity limits
 uint64 faults             # failures inside the loop it survived (a task held, a module off)
 string last_fault         # the last of them, with where it happened
+string[] safety           # what each acting safety rule does (collision, singularity, joint-limit margin); empty: none acts
