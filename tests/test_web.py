@@ -207,3 +207,24 @@ def test_page_toggles_switch_activation_and_base_link(env: PageEnv) -> None:
             env.web.page.markers["EndEffector"].handle.position, world.translation, atol=1e-4
         )  # fmt: skip
     )
+
+
+def test_an_obstacle_added_at_run_time_is_drawn_and_removed(env: PageEnv) -> None:
+    client = env.web.client
+    centre = np.array([0.45, -0.35, 0.25])  # beside the arm, in the initial view
+    pixel = env.project(centre).astype(int)
+    view = {"x": 0, "y": 0, "width": WIDTH, "height": HEIGHT}
+
+    def redness() -> float:
+        shot = np.asarray(Image.open(io.BytesIO(env.page.screenshot(clip=view))).convert("RGB"))
+        x, y = int(np.clip(pixel[0], 3, WIDTH - 4)), int(np.clip(pixel[1], 3, HEIGHT - 4))
+        r, g, b = shot[y - 3 : y + 4, x - 3 : x + 4].reshape(-1, 3).mean(axis=0)
+        return float(r - max(g, b))
+
+    before = redness()
+    client.add_obstacle({"name": "ball", "type": "sphere", "radius": 0.08, "pose": [*centre]})
+    try:
+        assert wait_for(lambda: redness() > before + 30, 20), (before, redness())
+    finally:
+        client.remove_obstacle("ball")
+    assert wait_for(lambda: abs(redness() - before) < 10, 20), (before, redness())
