@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from cartesio_cli.errors import CartesioError
+from cartesio_cli.errors import CartesioError, close_matches
 
 #: Longest quote of an input in a message (characters).
 QUOTE_LENGTH = 60
@@ -300,3 +300,47 @@ def json_depth(value: Any, limit: int = MAX_JSON_DEPTH) -> int:
         elif isinstance(item, list):
             level.extend((v, d + 1) for v in item)
     return depth
+
+
+def checked_keys(value: object, what: str, allowed: Sequence[str]) -> dict[str, Any]:
+    """``value`` as a mapping whose keys are all in ``allowed`` (close matches suggested)."""
+    m = mapping(value, what)
+    for key in m:
+        if key not in allowed:
+            raise CartesioError(
+                f"{what}: unknown key {quote(key)} (allowed: {', '.join(sorted(allowed))})",
+                suggestions=close_matches(key, allowed) if isinstance(key, str) else [],
+            )
+    return m
+
+
+def numbers(
+    value: object,
+    what: str,
+    sizes: Sequence[int],
+    low: float = -MAX_COORDINATE,
+    high: float = MAX_COORDINATE,
+    *,
+    low_open: bool = False,
+) -> tuple[float, ...]:
+    """A list of finite numbers in ``[low, high]`` whose length is one of ``sizes``."""
+    items = sequence(value, what)
+    if len(items) not in sizes:
+        counts = " or ".join(", ".join(str(n) for n in sizes).rsplit(", ", 1))
+        raise CartesioError(f"{what} must have {counts} numbers, got {quote(value)}")
+    return tuple(
+        number(v, f"{what}[{i}]", low, high, low_open=low_open) for i, v in enumerate(items)
+    )
+
+
+def rpy_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """URDF convention (R = Rz(yaw) Ry(pitch) Rx(roll)) -> w-first quaternion."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )

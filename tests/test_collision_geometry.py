@@ -18,8 +18,9 @@ from cartesio_cli.robot.collision import CollisionQuery, Obstacle, capsule_model
 from cartesio_cli.robot.collision import cache as collision_cache
 from cartesio_cli.robot.collision import model as collision_model
 from cartesio_cli.robot.collision.distance import capsule_capsule, capsule_plane, lengthen
-from cartesio_cli.robot.collision.fitting import fit_capsule, link_geometry
+from cartesio_cli.robot.collision.fitting import fit_capsule, link_geometry, pad_balls
 from cartesio_cli.robot.collision.model import JointPlacements, random_configurations
+from cartesio_cli.robot.contact_pads import contact_pads
 
 
 def _coal_capsule(p0: np.ndarray, p1: np.ndarray, radius: float) -> tuple[coal.Capsule, object]:
@@ -79,6 +80,24 @@ def test_a_fitted_capsule_encloses_its_geometry_tightly(link: str) -> None:
     assert source == "collision"
     assert reach.max() <= capsule.radius + 1e-9  # encloses every point
     assert reach.max() >= capsule.radius - 1e-6  # and touches one (no slack)
+
+
+def test_the_capsules_enclose_the_contact_pads_mujoco_collides() -> None:
+    g1 = robot("g1")
+    capsules = capsule_model(g1)
+    pads = contact_pads(g1.config.mujoco)
+    assert pads  # the palm pads of robots/g1.yaml
+    for pad in pads:
+        balls = pad_balls(pad)  # the pad's corners, in its link's frame
+        frame = g1.model.frames[g1.model.getFrameId(pad.link)]
+        points = np.array([frame.placement.act(p) for p in balls.points])  # joint frame
+        i = capsules.index[pad.link]
+        a, b = capsules.local[i, 0, :3], capsules.local[i, 1, :3]
+        axis = b - a
+        s = np.clip((points - a) @ axis / max(axis @ axis, 1e-18), 0.0, 1.0)
+        reach = np.linalg.norm(points - (a + s[:, None] * axis), axis=1) + balls.radii
+        assert reach.max() <= capsules.radius[i] + 1e-9, pad.link
+        assert capsules.sources[pad.link].endswith("pads")
 
 
 def test_the_query_finds_what_brute_force_finds_as_the_robot_moves() -> None:

@@ -35,6 +35,8 @@ HOME_KEY = "home"
 # Contact bits of the floor and the scene objects (the scene sets them on its geoms): a robot
 # geom can touch the floor when its bits meet these.
 WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
+# Geom groups: visual meshes, and geoms the viewer does not draw (collision-only, parked).
+VISUAL_GROUP, HIDDEN_COLLISION_GROUP = 1, 3
 
 
 def _geom_lowest_z(model: Any, data: Any, gid: int) -> float | None:

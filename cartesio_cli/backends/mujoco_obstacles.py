@@ -17,15 +17,21 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from cartesio_cli.backends.mujoco_home import WORLD_CONAFFINITY, WORLD_CONTYPE
+from cartesio_cli.backends.mujoco_home import (
+    HIDDEN_COLLISION_GROUP,
+    WORLD_CONAFFINITY,
+    WORLD_CONTYPE,
+)
 from cartesio_cli.backends.mujoco_options import MujocoOptions
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.collision import Obstacle
 from cartesio_cli.stack.shapes import MAX_RUNTIME_OBSTACLES
 
 SLOT_PREFIX = "cartesio_obstacle_slot"
-#: Where a free slot waits (m): far below the floor, out of every view.
-PARKED = (0.0, 0.0, -1000.0)
+#: Where a free slot waits (m): under the floor, in a hidden geom group, not colliding. Near:
+#: the compiler's scene extent (the default camera's distance and clip planes) counts it.
+PARKED = (0.0, 0.0, -0.5)
+SHOWN_GROUP, PARKED_GROUP = 0, HIDDEN_COLLISION_GROUP
 RGBA = (0.85, 0.25, 0.25, 0.45)  # translucent red: the robot stays visible through it
 #: A plane (the half-space below it) is drawn and simulated as a slab this thick and wide.
 PLANE_SLAB = (20.0, 20.0, 0.5)
@@ -48,6 +54,7 @@ def add_obstacle_slots(spec: Any, options: MujocoOptions) -> None:
             type=mujoco.mjtGeom.mjGEOM_SPHERE,
             size=[0.01, 0.0, 0.0],
             rgba=[0.0, 0.0, 0.0, 0.0],
+            group=PARKED_GROUP,
             contype=0,
             conaffinity=0,
             friction=list(options.contact.friction),
@@ -109,6 +116,7 @@ class ObstacleSlots:
         m.geom_contype[geom] = WORLD_CONTYPE
         m.geom_conaffinity[geom] = WORLD_CONAFFINITY
         m.geom_rgba[geom] = RGBA
+        m.geom_group[geom] = SHOWN_GROUP
         rotation = np.asarray(obstacle.rotation, dtype=float)
         position = np.asarray(obstacle.position, dtype=float)
         if obstacle.kind == "plane":  # the slab's top face is the plane
@@ -122,5 +130,6 @@ class ObstacleSlots:
         m.geom_contype[geom] = 0
         m.geom_conaffinity[geom] = 0
         m.geom_rgba[geom] = (0.0, 0.0, 0.0, 0.0)
+        m.geom_group[geom] = PARKED_GROUP
         self.data.mocap_pos[self._mocap[k]] = PARKED
         self.data.mocap_quat[self._mocap[k]] = (1.0, 0.0, 0.0, 0.0)

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.stack.scene import checked_keys, numbers, rpy_to_quat
+from cartesio_cli.robot.contact_pads import ContactPad
+from cartesio_cli.stack.scene import checked_keys, numbers
 from cartesio_cli.validation import boolean, choice, integer, number, positive, quote, sequence
 from cartesio_cli.validation import name as checked_name
 
@@ -32,7 +33,6 @@ __all__ = [
 
 COLLISION_MODES = ("mesh", "primitive", "none")
 PRIMITIVE_SHAPES = ("box", "capsule", "cylinder", "sphere", "ellipsoid")
-PAD_SIZES = {"box": 3, "sphere": 1, "capsule": 2, "cylinder": 2}  # MuJoCo size terms per shape
 CONES = ("pyramidal", "elliptic")
 INTEGRATORS = ("euler", "implicit", "implicitfast", "rk4")
 CONDIMS = (1, 3, 4, 6)
@@ -225,42 +225,6 @@ class CollisionOptions:
 
 
 @dataclass(frozen=True)
-class ContactPad:
-    """A primitive collision geom added to a link, e.g. a palm pad on a hand without one.
-
-    ``size`` follows MuJoCo (half extents for a box, radius [and half length] for spheres,
-    capsules and cylinders); ``pos``/``rpy`` place it in the link frame. ``friction`` (the
-    sliding coefficient) overrides ``contact.friction[0]`` for this pad.
-    """
-
-    link: str
-    shape: str = "box"
-    size: tuple[float, ...] = (0.01, 0.01, 0.01)
-    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-    friction: float | None = None
-
-    @classmethod
-    def from_dict(cls, d: object, key: str) -> ContactPad:
-        """Parse ``{link, shape: box|sphere|capsule|cylinder, size, pos, rpy, friction}``."""
-        m = _as_mapping(key, d, ("link", "shape", "size", "pos", "rpy", "friction"))
-        _required(key, m, ("link", "size"))
-        shape = choice(m.get("shape", "box"), _key(f"{key}.shape"), tuple(PAD_SIZES))
-        size = numbers(m["size"], _key(f"{key}.size"), (PAD_SIZES[shape],), 0.0, low_open=True)
-        pos = _as_vector(f"{key}.pos", m.get("pos", [0.0, 0.0, 0.0]), (3,))
-        rpy = _as_vector(f"{key}.rpy", m.get("rpy", [0.0, 0.0, 0.0]), (3,))
-        friction = m.get("friction")
-        return cls(
-            link=checked_name(m["link"], _key(f"{key}.link")),
-            shape=shape,
-            size=size,
-            pos=(pos[0], pos[1], pos[2]),
-            quat=rpy_to_quat(rpy[0], rpy[1], rpy[2]),
-            friction=None if friction is None else _as_float(f"{key}.friction", friction),
-        )
-
-
-@dataclass(frozen=True)
 class MujocoOptions:
     """Simulation options, read from the ``mujoco:`` section of a robot YAML file.
 
@@ -348,7 +312,7 @@ def _parse_gain_list(value: object) -> tuple[GainGroup, ...]:
 
 def _parse_pad_list(value: object) -> tuple[ContactPad, ...]:
     pads = sequence(value, _key("contact_pads"))
-    return tuple(ContactPad.from_dict(p, f"contact_pads[{i}]") for i, p in enumerate(pads))
+    return tuple(ContactPad.from_dict(p, _key(f"contact_pads[{i}]")) for i, p in enumerate(pads))
 
 
 def _option_parsers() -> dict[str, Any]:

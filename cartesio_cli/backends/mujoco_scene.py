@@ -41,7 +41,9 @@ import numpy as np
 from cartesio_cli.backends import mujoco_options
 from cartesio_cli.backends.mujoco_home import (
     FREE_JOINT_NAME,
+    HIDDEN_COLLISION_GROUP,
     HOME_KEY,
+    VISUAL_GROUP,
     WORLD_CONAFFINITY,
     WORLD_CONTYPE,
     place_home,
@@ -56,7 +58,6 @@ from cartesio_cli.stack.scene import SceneObject
 __all__ = ["build_scene", "sensor_names"]
 
 ROBOT_CONTYPE = 2
-VISUAL_GROUP, HIDDEN_COLLISION_GROUP = 1, 3
 MESH_EXTENSIONS = (".stl", ".obj", ".msh")
 
 # MuJoCo enums of the option names (mjGEOM_BOX, mjCONE_ELLIPTIC, mjINT_RK4, ...)

@@ -15,18 +15,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
-from cartesio_cli.errors import CartesioError, close_matches
-from cartesio_cli.validation import (
-    MAX_COORDINATE,
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.validation import (  # checked_keys, numbers, rpy_to_quat: re-exported
     UNIT_TOLERANCE,
     boolean,
+    checked_keys,
     choice,
     mapping,
     number,
+    numbers,
     positive,
     quote,
+    rpy_to_quat,
     sequence,
 )
 from cartesio_cli.validation import name as checked_name
@@ -34,6 +35,8 @@ from cartesio_cli.validation import name as checked_name
 __all__ = [
     "OBJECT_TYPES",
     "SceneObject",
+    "checked_keys",
+    "numbers",
     "parse_pose",
     "rpy_to_quat",
     "scene_objects_from_list",
@@ -44,50 +47,6 @@ OBJECT_KEYS = ("name", "type", "size", "mass", "friction", "pose", "fixed", "rgb
 
 Quat = tuple[float, float, float, float]
 Vec3 = tuple[float, float, float]
-
-
-def checked_keys(value: object, what: str, allowed: Sequence[str]) -> dict[str, Any]:
-    """``value`` as a mapping whose keys are all in ``allowed`` (close matches suggested)."""
-    m = mapping(value, what)
-    for key in m:
-        if key not in allowed:
-            raise CartesioError(
-                f"{what}: unknown key {quote(key)} (allowed: {', '.join(sorted(allowed))})",
-                suggestions=close_matches(key, allowed) if isinstance(key, str) else (),
-            )
-    return m
-
-
-def numbers(
-    value: object,
-    what: str,
-    sizes: Sequence[int],
-    low: float = -MAX_COORDINATE,
-    high: float = MAX_COORDINATE,
-    *,
-    low_open: bool = False,
-) -> tuple[float, ...]:
-    """A list of finite numbers in ``[low, high]`` whose length is one of ``sizes``."""
-    items = sequence(value, what)
-    if len(items) not in sizes:
-        counts = " or ".join(", ".join(str(n) for n in sizes).rsplit(", ", 1))
-        raise CartesioError(f"{what} must have {counts} numbers, got {quote(value)}")
-    return tuple(
-        number(v, f"{what}[{i}]", low, high, low_open=low_open) for i, v in enumerate(items)
-    )
-
-
-def rpy_to_quat(roll: float, pitch: float, yaw: float) -> Quat:
-    """URDF convention (R = Rz(yaw) Ry(pitch) Rx(roll)) -> w-first quaternion."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )
 
 
 def parse_pose(value: object, what: str, unit: bool = False) -> tuple[Vec3, Quat]:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.contact_pads import ContactPad
 from cartesio_cli.robot.resources import resolve_uri
 
 #: Points per end circle of a cylinder (the chord's sag, r (1 − cos(π/n)), is added to r).
@@ -106,19 +108,37 @@ def _element_balls(element: ET.Element, urdf: Path, what: str) -> Balls | None:
     xyz = _floats(None if origin is None else origin.get("xyz"), 3, 0.0, what, urdf)
     rpy = _floats(None if origin is None else origin.get("rpy"), 3, 0.0, what, urdf)
     rotation = pin.rpy.rpyToMatrix(rpy)
-    radii: np.ndarray | float = 0.0
     if shape.tag == "mesh":
         filename = resolve_uri(shape.get("filename", ""), urdf.parent)
         scale = _floats(shape.get("scale"), 3, 1.0, f"{what} mesh scale", urdf)
         points = _mesh_points(filename, scale, what, urdf)
-    elif shape.tag == "box":
-        half = 0.5 * _floats(shape.get("size"), 3, 0.0, f"{what} box size", urdf)
-        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
-        points = corners * half
+        return Balls(points @ rotation.T + xyz, np.zeros(len(points)))
+    if shape.tag == "box":
+        size = _floats(shape.get("size"), 3, 0.0, f"{what} box size", urdf)
     elif shape.tag in ("cylinder", "capsule"):
         radius = _floats(shape.get("radius"), 1, 0.0, f"{what} radius", urdf)[0]
         length = _floats(shape.get("length"), 1, 0.0, f"{what} length", urdf)[0]
-        if shape.tag == "capsule":
+        size = np.array([radius, length])
+    elif shape.tag == "sphere":
+        size = _floats(shape.get("radius"), 1, 0.0, f"{what} radius", urdf)
+    else:
+        return None
+    return primitive_balls(shape.tag, size, rotation, xyz)
+
+
+def primitive_balls(
+    kind: str, size: Sequence[float] | np.ndarray, rotation: np.ndarray, origin: Any
+) -> Balls:
+    """The balls of a primitive placed at ``origin`` with ``rotation`` (URDF sizes: a box's
+    full extents; a cylinder's or capsule's radius and length, along its z; a sphere's
+    radius)."""
+    radii: np.ndarray | float = 0.0
+    if kind == "box":
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        points = corners * (0.5 * np.asarray(size, dtype=float))
+    elif kind in ("cylinder", "capsule"):
+        radius, length = float(size[0]), float(size[1])
+        if kind == "capsule":
             points, radii = np.array([[0, 0, -length / 2], [0, 0, length / 2]]), radius
         else:
             angle = np.linspace(0, 2 * math.pi, CYLINDER_POINTS, endpoint=False)
@@ -127,18 +147,44 @@ def _element_balls(element: ET.Element, urdf: Path, what: str) -> Balls | None:
                 [np.column_stack([ring, np.full(len(ring), z)]) for z in (-length / 2, length / 2)]
             )
             radii = radius * (1.0 - math.cos(math.pi / CYLINDER_POINTS))
-    elif shape.tag == "sphere":
-        radius = _floats(shape.get("radius"), 1, 0.0, f"{what} radius", urdf)[0]
-        points, radii = np.zeros((1, 3)), radius
+    elif kind == "sphere":
+        points, radii = np.zeros((1, 3)), float(size[0])
     else:
-        return None
-    points = np.asarray(points, dtype=float) @ rotation.T + xyz
+        raise ValueError(f"not a primitive: {kind}")
+    points = np.asarray(points, dtype=float) @ rotation.T + np.asarray(origin, dtype=float)
     return Balls(points, np.broadcast_to(np.asarray(radii, dtype=float), len(points)).copy())
 
 
-def link_geometry(urdf: Path) -> dict[str, tuple[Balls, str]]:
+def pad_balls(pad: ContactPad) -> Balls:
+    """A contact pad's balls in its link's frame (MuJoCo sizes: half extents, half length)."""
+    size = np.asarray(pad.size, dtype=float)
+    urdf_size = 2.0 * size if pad.shape == "box" else size.copy()
+    if pad.shape in ("capsule", "cylinder"):
+        urdf_size[1] *= 2.0
+    w, x, y, z = pad.quat
+    rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    return primitive_balls(pad.shape, urdf_size, rotation, pad.pos)
+
+
+def link_geometry(urdf: Path, pads: Sequence[ContactPad] = ()) -> dict[str, tuple[Balls, str]]:
     """Every link's geometry as balls in its frame, and where it came from (``collision`` or,
-    for a link without a collision element, ``visual``); links with neither are left out."""
+    for a link without a collision element, ``visual``; ``+ pads`` with contact pads, which
+    are added to their links); links with none of them are left out."""
+    found = _urdf_geometry(urdf)
+    for pad in pads:
+        extra = pad_balls(pad)
+        if pad.link in found:
+            balls, source = found[pad.link]
+            merged = Balls(
+                np.vstack([balls.points, extra.points]), np.concatenate([balls.radii, extra.radii])
+            )
+            found[pad.link] = (merged, source if source.endswith("+ pads") else f"{source} + pads")
+        else:
+            found[pad.link] = (extra, "pads")
+    return found
+
+
+def _urdf_geometry(urdf: Path) -> dict[str, tuple[Balls, str]]:
     try:
         root = ET.parse(urdf).getroot()
     except (ET.ParseError, OSError) as exc:

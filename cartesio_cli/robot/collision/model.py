@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.collision import cache
 from cartesio_cli.robot.collision.distance import capsule_capsule, lengthen
 from cartesio_cli.robot.collision.fitting import Capsule, fit_capsule, link_geometry
+from cartesio_cli.robot.contact_pads import ContactPad, contact_pads
 from cartesio_cli.robot.model import RobotModel
 
 #: Random joint configurations sampled for the default pair list, and the generator's seed.
@@ -288,9 +290,9 @@ def srdf_disabled_pairs(path: Path | None) -> set[frozenset[str]]:
     }
 
 
-def _fit_entry(urdf: Path) -> dict[str, Any]:
+def _fit_entry(urdf: Path, pads: Sequence[ContactPad] = ()) -> dict[str, Any]:
     capsules: dict[str, Any] = {}
-    for link, (balls, source) in link_geometry(urdf).items():
+    for link, (balls, source) in link_geometry(urdf, pads).items():
         capsule = fit_capsule(balls)
         capsules[link] = {
             "a": [round(x, 7) for x in capsule.a],
@@ -336,9 +338,16 @@ def capsule_model(
         urdf_text = urdf.read_bytes()
     except OSError as exc:
         raise CartesioError(f"cannot read URDF: {exc}", file=urdf) from None
-    geometry_key = cache.content_key(FIT_VERSION, urdf_text, cache.file_sizes(_mesh_files(urdf)))
+    try:
+        pads = contact_pads(config.mujoco)  # MuJoCo collides them: they must be enclosed
+    except CartesioError as exc:
+        raise exc.located(file=config.source) from None
+    pad_part = [repr(pads)] if pads else []  # robots without pads keep their cached fit
+    geometry_key = cache.content_key(
+        FIT_VERSION, urdf_text, cache.file_sizes(_mesh_files(urdf)), *pad_part
+    )
     path = cache.cache_path(cache_next_to or config.source or urdf)
-    entry = cache.cached(path, "capsules:" + geometry_key, lambda: _fit_entry(urdf))
+    entry = cache.cached(path, "capsules:" + geometry_key, lambda: _fit_entry(urdf, pads))
     model = robot.model
     links, joints, local, radii, sources = [], [], [], [], {}
     for link, capsule in entry["capsules"].items():
