@@ -110,7 +110,8 @@ def _hierarchy(problem: Problem, robot: RobotModel, controller: CartesianInterfa
             branch.add(f"[bold]{label}[/]  [cyan]{kind}[/]  [dim](inequality rows)[/]")
     options = problem.solver_options
     tree.add(
-        f"[magenta]solver[/] ihqp on {options.back_end}, regularization {options.regularization:g}"
+        f"[magenta]solver[/] ihqp on {options.back_end}, regularization "
+        f"{options.regularization:g}, damping {options.damping:g}"
     )
     return tree
 

@@ -4,6 +4,7 @@ the errors (real Pinocchio, PIQP and coal; no mocks)."""
 
 from __future__ import annotations
 
+import re
 import textwrap
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 from conftest import ROOT, controller, robot
 
 from cartesio_cli.controllers.ik import IkController
@@ -156,6 +158,53 @@ def test_a_panda_pushed_into_a_table_stops_at_the_safety_distance() -> None:
     assert low >= 0.01 - 1e-3  # d_s − 1 mm, measured by coal on the same shapes
     assert low < 0.012  # and it did get there: it stopped, it was not kept away
     assert _panda_into_the_table(collision=False) < -0.1  # without: through the table
+
+
+def _g1_hands_into_the_torso(damping: float) -> tuple[float, float, float]:
+    """G1 (its shipped stack and velocity bounds, at 500 Hz) with both hands sent, in the
+    torso's frame, into its middle, the constraint on the torso–hand pairs: the smallest
+    capsule distance, the share of arm-joint velocities that reversed from one tick to the
+    next over the last 250 ticks, and the fastest arm joint then (rad/s)."""
+    stack = yaml.safe_load((ROOT / "stacks" / "g1.yaml").read_text())
+    stack["robot"] = str(ROOT / "robots" / "g1.yaml")
+    stack.pop("targets")
+    stack["constraints"].append("Collision")
+    stack["Collision"] = _collision(
+        distance_threshold=0.02,
+        detection_threshold=0.1,
+        pairs=[["torso_link", "left_rubber_hand"], ["torso_link", "right_rubber_hand"]],
+    )
+    stack["solver_options"] = {"damping": damping}
+    ctl = IkController(robot("g1"), problem_from_dict(stack), 1.0 / 500)
+    r = ctl.robot
+    for task, side in (("LeftHand", 1.0), ("RightHand", -1.0)):
+        hand = ctl.task(task)
+        hand.set_base("torso_link")  # as behaviors/handover.py holds the box
+        hand.reference = pin.SE3(np.eye(3), np.array([0.0, 0.05 * side, 0.15]))  # its middle
+    collision = ctl.inequalities[0]
+    arm = [r.dof_index(j) for j in r.joint_names if re.search("shoulder|elbow|wrist", j)]
+    q, nearest, velocities = r.q.copy(), np.inf, []
+    for _ in range(1000):
+        r.update(q)
+        result = ctl.solve()
+        q = r.integrate(q, result.x, ctl.dt)
+        velocities.append(result.x[arm])
+        nearest = min([nearest, *(d for _, _, d in collision.active_pairs())])
+    last = np.array(velocities[-250:])
+    reversed_share = float((np.sign(last[1:]) * np.sign(last[:-1]) < 0).mean())
+    return nearest, reversed_share, float(np.abs(last).max())
+
+
+def test_a_hand_pushed_into_the_torso_is_held_not_driven_between_its_bounds() -> None:
+    nearest, reversed_share, fastest = _g1_hands_into_the_torso(damping=1e-3)  # the default
+    assert nearest >= 0.02 - 1e-3, nearest  # d_s − 1 mm on the constraint's own capsules
+    assert reversed_share < 0.05 and fastest < 2.0, (reversed_share, fastest)
+    # Without the Levenberg–Marquardt damping the unreachable targets drive the arms from
+    # one velocity bound to the other every tick, and the first-order rows then let the
+    # capsules through their safety distance.
+    nearest, reversed_share, fastest = _g1_hands_into_the_torso(damping=0.0)
+    assert reversed_share > 0.5 and fastest > 10.0, (reversed_share, fastest)
+    assert nearest < 0.02 - 5e-3, nearest
 
 
 def _centauro_stack(collision: bool) -> dict[str, Any]:

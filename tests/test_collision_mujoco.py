@@ -132,13 +132,12 @@ CENTAURO_COLLISION = {
     "whitelist": ["arm[12]_[1-6]", "ball[12]"],  # every default pair with an arm link
 }
 WHEELS = ("contact_1", "contact_2", "contact_3", "contact_4")  # level 0: the four wheels
-# The arms' velocity bounds, as a fraction of the URDF's (the shipped stack: 0.5). The
-# constraint holds the distance of the commanded motion; MuJoCo's position servos lag it by
-# kv/kp = 30 ms. Blocked by each other, the hands slide past at the joints' bounds (up to
-# 2.8 rad/s at 0.5): the lag then puts the balls' meshes 3-4 mm closer than commanded
-# (18.3 mm at 0.5, 17.7 at 0.2; 21.7 at 0.1). On a position-controlled robot the joint speed
-# near obstacles is bounded by what its servos track within the tolerance.
-CENTAURO_JOINT_SPEED = 0.1
+# The arms' velocity bounds, as a fraction of the URDF's: the shipped stack's. The constraint
+# holds the distance of the commanded motion; MuJoCo's position servos lag it by kv/kp = 30 ms.
+# Blocked by each other, the hands slide past: the lag puts the balls' meshes closer than
+# commanded (19.2 mm against the capsules' 20.0; 18.3 mm without the solver's damping, which
+# stops the joints from banging between their bounds, 30.8 mm at a fifth of this speed).
+CENTAURO_JOINT_SPEED = 0.5
 # Hand references that collide if the hands go straight to them: each hand down past the
 # outside of its front knee, or to the other hand's place.
 MOTIONS = {
@@ -246,10 +245,10 @@ G1_COLLISION = {
     "max_pairs": 40,
     "whitelist": G1_ARM,  # every default pair with a forearm or hand link
 }
-# The arms' velocity bounds as a fraction of the URDF's (the shipped stack: 0.5, i.e. 18.5 rad/s:
-# a pair held at d_s then makes the arm joints flip between their bounds, and the first-order
-# damper lets the capsules come to ~16 mm). See CENTAURO_JOINT_SPEED.
-G1_JOINT_SPEED = 0.1
+# The shipped stack's velocity bounds (18.5 rad/s on the arms). Without the solver's damping a
+# hand held at d_s drives the arm joints between these bounds every tick, and the first-order
+# rows let the capsules come to 0.1 mm (tests/test_collision.py).
+G1_JOINT_SPEED = 0.5
 G1_BODY = ("torso_link", "logo_link", "pelvis", "pelvis_contour_link", "waist_yaw_link")
 
 
@@ -302,10 +301,7 @@ def test_g1_hands_commanded_into_the_torso_make_no_contact_in_mujoco(tmp_path: P
     free, _ = g1_into_the_torso(tmp_path, collision=False, pairs=pairs)
     assert free.contacts and free.nearest <= 0.0  # without the constraint: into the torso
     assert kept.level0_drift <= 2e-3  # the feet (level 0) stay where they are
-    # The IK's own capsules: pushed into the torso for 2 s, a hand held at d_s slides along
-    # it, and the first-order damper (ḋ >= 0 inside d_s) lets second-order terms take
-    # ~1 mm (18.9 mm measured); the capsules enclose the meshes and pads with margin.
-    assert kept.capsules >= D_S - 2e-3, kept
+    assert kept.capsules >= D_S - TOLERANCE, kept  # the IK's own capsules
     assert not kept.contacts, kept.contacts
     assert kept.nearest >= D_S - TOLERANCE, kept
 

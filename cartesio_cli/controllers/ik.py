@@ -95,7 +95,11 @@ class IkController(CartesianInterface):
         self.tasks: dict[str, Task] = factory.tasks
         options = problem.solver_options
         self.solver = HierarchicalQp(
-            robot.nv, options.back_end, options.regularization, options.tolerance
+            robot.nv,
+            options.back_end,
+            options.regularization,
+            options.tolerance,
+            damping=options.damping,
         )
         # Tasks listed under ``constraints`` are equalities above every level: they form a
         # leading level, so they are kept exactly whenever the bounds allow it.
@@ -234,6 +238,7 @@ class IkController(CartesianInterface):
             h_l,
             h_u,
             regularizer=regularizer,
+            damped=any(c.blocking for c in self.inequalities if c.active),
             hard_first_level=bool(self.equalities),
         )
         self.last_result = result

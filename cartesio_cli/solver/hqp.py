@@ -24,6 +24,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from cartesio_cli.solver.backends import Qp, QpBackend, QpResult, make_backend
+from cartesio_cli.stack.problem import DEFAULT_DAMPING
 
 # Slack [velocity units, m/s or rad/s] by which a closed-form step may cross a bound or an
 # inequality row and still be accepted: rounding of ``x + N z`` only, far below the QP tolerance.
@@ -125,6 +126,7 @@ class HierarchicalQp:
         tolerance: float = 1e-9,
         rank_tolerance: float = 1e-9,
         always_qp: bool = False,
+        damping: float = DEFAULT_DAMPING,
     ) -> None:
         self.nv = nv
         self.backend: QpBackend = make_backend(back_end, tolerance)
@@ -134,6 +136,7 @@ class HierarchicalQp:
             make_backend("daqp", tolerance) if back_end != "daqp" else None
         )
         self.regularization = regularization
+        self.damping = damping
         self.rank_tolerance = rank_tolerance
         self.bound_tolerance = BOUND_TOLERANCE
         self.equality_tolerance = 1e-6
@@ -158,14 +161,18 @@ class HierarchicalQp:
         h_u: np.ndarray | None = None,
         regularizer: LevelProblem | None = None,
         hard_first_level: bool = False,
+        damped: bool = False,
     ) -> HqpResult:
         """Solve the hierarchy; never returns NaN (failure gives a safe command).
 
         With ``hard_first_level`` the first level holds equality constraints: if the bounds
         leave no way to satisfy them, the result is ``infeasible`` with zero velocity.
+        ``damped`` adds :attr:`damping` (an inequality row blocks the motion: a target may be
+        out of reach); without it the solve is the exact lexicographic least squares.
         """
         nv = self.nv
         reg = self._regularization_terms(regularizer)
+        damping = self.damping if damped else 0.0
         # What every level shares: the regularisation cost and the limits (no equalities,
         # the higher levels are eliminated through the null-space basis).
         limits = _Limits.of(
@@ -184,7 +191,7 @@ class HierarchicalQp:
             if null is not None and null.shape[1] == 0:
                 statuses.append("skipped (no freedom left)")
                 continue
-            AN, H, g = self._reduced(level, null, x if moved else None, reg)
+            AN, H, g = self._reduced(level, null, x if moved else None, reg, damping)
             z = None if self.always_qp else self._closed_form(H, g)
             x_new = None if z is None else (x + z if null is None else x + null @ z)
             if x_new is not None and limits.admit(x_new):
@@ -221,6 +228,7 @@ class HierarchicalQp:
         null: np.ndarray | None,
         x: np.ndarray | None,
         reg: _Regularization,
+        damping: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The level in the step ``z`` (``x + N z``): ``AN = A N`` and ``½ zᵀHz + gᵀz``.
 
@@ -233,6 +241,11 @@ class HierarchicalQp:
         WAN = AN * level.w[:, None]
         H = AN.T @ WAN
         g = WAN.T @ (-level.b if x is None else A @ x - level.b)
+        if damping > 0.0:  # Levenberg–Marquardt: the more is asked, the more speed costs
+            mu = damping * float(level.w @ (level.b * level.b))
+            H.flat[:: H.shape[0] + 1] += mu
+            if x is not None:
+                g += mu * (x if null is None else null.T @ x)
         if reg.P is None:
             r = H.shape[0]
             H += reg.scaled_identity[:r, :r]

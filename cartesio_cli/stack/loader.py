@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from cartesio_cli.errors import CartesioError, close_matches
-from cartesio_cli.stack.problem import Level, Problem, SolverOptions, TaskSpec
+from cartesio_cli.stack.problem import MAX_DAMPING, Level, Problem, SolverOptions, TaskSpec
 from cartesio_cli.stack.registry import Role
 from cartesio_cli.stack.task_parser import finite_number, parse_task
 from cartesio_cli.textfiles import read_text
@@ -188,6 +188,12 @@ def _parse_solver_options(raw: Any, fail: Any, warnings: list[str]) -> SolverOpt
             options.regularization = finite_number(
                 value, lambda m: fail(m, "solver_options"), minimum=0
             )
+        elif key == "damping":
+            options.damping = finite_number(value, lambda m: fail(m, "solver_options"), minimum=0)
+            if options.damping > MAX_DAMPING:
+                raise fail(
+                    f"damping must be at most {MAX_DAMPING:g}, got {value!r}", "solver_options"
+                )
         elif key == "tolerance":
             options.tolerance = finite_number(value, lambda m: fail(m, "solver_options"), minimum=0)
         elif key == "back_end":

@@ -130,11 +130,24 @@ class Level:
         return Problem.of(self) << constraint
 
 
+#: Levenberg–Marquardt damping [s²/m²], while a collision row blocks the motion (a pair
+#: within 1 mm of its safety distance): each level then also costs ``damping · Σ w b²`` per
+#: unit velocity², ``b`` the velocities its tasks ask for. Negligible while tasks track (a
+#: 1 mm error at lambda 0.05 and 1 kHz asks 50 mm/s: 2.5e-6), it stops a target that cannot be
+#: reached (a hand pushed into an obstacle, asking metres per second) from driving the joints
+#: between their bounds tick after tick (Sugihara, "Solvability-unconcerned inverse kinematics
+#: by the Levenberg–Marquardt method", IEEE T-RO 2011).
+DEFAULT_DAMPING = 1e-3
+#: Largest damping a stack may set.
+MAX_DAMPING = 1.0
+
+
 @dataclass
 class SolverOptions:
     """``solver_options`` of a stack."""
 
     regularization: float = 1e-6
+    damping: float = DEFAULT_DAMPING
     back_end: str = "piqp"
     front_end: str = "ihqp"
     tolerance: float = 1e-9

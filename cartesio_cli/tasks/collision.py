@@ -44,6 +44,8 @@ MAX_INFLUENCE = 2.0
 DEFAULT_INFLUENCE_MARGIN = 0.05
 #: Most rows a collision type may add to the QP.
 MAX_PAIRS = 1000
+#: A pair this close to its safety distance (m) blocks the motion: the solver is damped.
+BLOCKING = 1e-3
 #: A pair this close to its safety distance (m) is reported as held there.
 HELD_MARGIN = 1e-4
 #: Closest pairs a face is given to draw (witness segments).
@@ -434,6 +436,7 @@ class InequalityConstraint(StackItem):
     kind = "Inequality"
     role = Role.INEQUALITY
     max_rows = 0
+    blocking = 0  # rows at their bound at the last fill (the solver is damped while any is)
 
     def fill(self, G: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, dt: float, tick: int) -> int:
         """Write this tick's rows at the top of ``G``/``h_l``/``h_u``; return their number."""
@@ -474,6 +477,7 @@ class CollisionConstraint(CollisionAvoidance, InequalityConstraint):
         self.query.jacobian_rows(G)
         h_l[:k] = damper_lower_bounds(active.distance[:k], self.safety, self.bound_scaling / dt)
         h_u[:k] = math.inf
+        self.blocking = int(np.count_nonzero(active.distance[:k] <= self.safety + BLOCKING))
         self._tick = tick
         return k
 
