@@ -219,6 +219,19 @@ def test_console_errors_print_one_line(names: dict[str, Any]) -> None:
     assert one_line(ValueError("a\nb")) == "ValueError: a b"
 
 
+def test_obstacles_and_the_safety_table_from_the_prompt(names: dict[str, Any]) -> None:
+    # local_link: the loop in a control process of its own, the prompt a client of it
+    out = _push(names, 'obstacle("ball", "sphere", at=[0.5, 0.0, 0.3], radius=np.float64(0.05))')
+    assert out == "", out
+    assert _push(names, 'move_obstacle("ball", [0.5, 0.1, 0.3])') == ""
+    assert [o["pose"][:3] for o in names["client"].get_safety()["obstacles"]] == [[0.5, 0.1, 0.3]]
+    table = _push(names, "safety()")
+    assert "no safety rule acts" in table and "ball" in table and "sphere" in table, table
+    assert "unknown obstacle 'bal'" in _push(names, 'remove_obstacle("bal")')
+    assert _push(names, 'remove_obstacle("ball")') == ""
+    assert not names["client"].get_safety()["obstacles"]
+
+
 def test_pose_parsing() -> None:
     here = pin.SE3(pin.rpy.rpyToMatrix(0.1, 0.2, 0.3), np.array([1.0, 2.0, 3.0]))
     assert np.allclose(as_se3([0, 0, 1], here, "T").rotation, here.rotation)

@@ -128,26 +128,45 @@ def _at_rest(task: Any, joint_speed: Callable[[], float] | None, timeout: float 
         time.sleep(0.02)
 
 
+def _others_off(client: Any, name: str) -> list[Any]:
+    """Every other active task of ``client``'s running loop, switched off (none offline)."""
+    if client is None:
+        return []
+    others = [client.get_task(n) for n in client.get_task_list() if n != name]
+    others = [t for t in others if t.get_active()]
+    for other in others:
+        other.set_active(False)
+    return others
+
+
 def exercise(
-    task: Any, reference: Reference, joint_speed: Callable[[], float] | None = None
+    task: Any,
+    reference: Reference,
+    joint_speed: Callable[[], float] | None = None,
+    client: Any = None,
 ) -> None:
     """Call every method of ``reference``'s API on ``task`` and check what each did
-    (``joint_speed``: the running robot's fastest joint, to wait for rest)."""
+    (``joint_speed``: the running robot's fastest joint, to wait for rest; ``client``: the
+    running loop's, to hold the other tasks still)."""
     assert task.kind == STACK[task.name]["type"]
     _every_task(task)
     if reference is Reference.POSE:
         assert task.get_distal_link() == STACK[task.name]["distal_link"]
         base = task.get_base_link()
-        # re-expressed in a moving link, a reference moves with it (null-space motion too)
+        # Re-expressed in a moving link, a reference moves with it: expressed in panda_link3,
+        # the task leaves the joints below it free, and the lower levels would move them (and
+        # the reference) between the two calls. With them off, nothing moves the robot.
+        others = _others_off(client, task.name)
         _at_rest(task, joint_speed)
         before = task.get_pose_reference()[0]
         task.set_base_link("panda_link3")
         assert task.get_base_link() == "panda_link3"
         task.set_base_link(base)
         assert task.get_base_link() == base
-        # the reference stayed still: within 10 µm (a running loop moves on between calls)
         after = task.get_pose_reference()[0]
-        assert np.allclose(after.homogeneous, before.homogeneous, atol=1e-5)
+        for other in others:
+            other.set_active(True)
+        assert np.allclose(after.homogeneous, before.homogeneous, atol=1e-9)
     if reference in (Reference.POSE, Reference.GAZE, Reference.POINT):
         _motion(task)
     if reference is Reference.POINT:
@@ -253,13 +272,16 @@ def _speed(client: Any) -> float:
 def test_a_threaded_loops_client_does_what_the_api_says(
     threaded: CartesianClient, name: str
 ) -> None:
-    exercise(threaded.get_task(name), TASKS[name], lambda: _speed(threaded))
+    exercise(threaded.get_task(name), TASKS[name], lambda: _speed(threaded), threaded)
 
 
 @pytest.mark.parametrize("name", list(TASKS))
 def test_the_repl_variables_do_what_the_api_says(threaded: CartesianClient, name: str) -> None:
     exercise(
-        make_task_var(threaded.get_task(name), threaded), TASKS[name], lambda: _speed(threaded)
+        make_task_var(threaded.get_task(name), threaded),
+        TASKS[name],
+        lambda: _speed(threaded),
+        threaded,
     )
 
 
@@ -271,4 +293,4 @@ def test_a_ros_client_does_what_the_api_says(tmp_path: Path) -> None:
     use_ros_env(tmp_path, domain_id)
     with server_process(tmp_path, domain_id, STACK), connected(domain_id) as client:
         for name, reference in TASKS.items():
-            exercise(client.get_task(name), reference, lambda: _speed(client))
+            exercise(client.get_task(name), reference, lambda: _speed(client), client)
