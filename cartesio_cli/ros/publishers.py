@@ -51,6 +51,9 @@ STATIC_QOS = QoSProfile(
 )
 TF_QOS = QoSProfile(depth=100)
 DEPTH = 10
+#: Most snapshots whose solution is still published when the publisher is behind (each costs
+#: a few tens of µs: a longer backlog would only delay the newest).
+CATCH_UP = 10
 
 
 @dataclass(frozen=True)
@@ -104,7 +107,7 @@ class SnapshotPublisher:
         self._heartbeat_period = 1.0 / rates.heartbeat
         self._next_heartbeat = 0.0
         self.published = 0
-        self.skipped = 0  # snapshots passed over because a newer one was waiting
+        self.skipped = 0  # snapshots with only their solution published (a newer one waited)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._solution_msg = JointState()
@@ -164,14 +167,19 @@ class SnapshotPublisher:
             except queue.Empty:
                 self._drain_errors()
                 continue
-            while True:  # behind: the newest snapshot (fresh beats complete; the bag has all)
+            waiting = [snapshot]
+            while True:
                 try:
-                    snapshot = self._queue.get_nowait()
+                    waiting.append(self._queue.get_nowait())
                 except queue.Empty:
                     break
-                self.skipped += 1
+            # Behind: the solutions of the last few ticks (cheap), the other topics for the
+            # newest snapshot only; further behind, fresh beats complete (the bag has all).
+            self.skipped += len(waiting) - 1
             try:
-                self.publish(snapshot)
+                for older in waiting[-CATCH_UP:-1]:
+                    self._publish_solution(older, stamp_now())
+                self.publish(waiting[-1])
             except Exception as exc:  # never let one bad message end the output thread
                 if self._stop.is_set():
                     return
@@ -182,13 +190,7 @@ class SnapshotPublisher:
         """Publish what is due at this snapshot's tick."""
         tick = snapshot.tick
         stamp = stamp_now()
-        if self._solution_every.due(tick):
-            msg = self._solution_msg
-            msg.header.stamp = stamp
-            msg.position = doubles(self.layout.positions(snapshot.q))
-            msg.velocity = doubles(self.layout.velocities(snapshot.v))
-            self.solution.publish(msg)
-            self.published += 1
+        self._publish_solution(snapshot, stamp)
         if self._tf_every.due(tick):
             self.tf.publish(self.tree.moving_message(snapshot.q, stamp))
         if self._state_every.due(tick) and self.state.get_subscription_count() > 0:
@@ -202,6 +204,15 @@ class SnapshotPublisher:
             self._next_heartbeat = now + self._heartbeat_period
             self.heartbeat.publish(self._heartbeat(snapshot, stamp))
             self._drain_errors()
+
+    def _publish_solution(self, snapshot: Snapshot, stamp: Any) -> None:
+        if self._solution_every.due(snapshot.tick):
+            msg = self._solution_msg
+            msg.header.stamp = stamp
+            msg.position = doubles(self.layout.positions(snapshot.q))
+            msg.velocity = doubles(self.layout.velocities(snapshot.v))
+            self.solution.publish(msg)
+            self.published += 1
 
     def _publish_safety(self, stamp: Any) -> None:
         report = self.safety.latest
