@@ -156,6 +156,13 @@ class Topic:
         self._node.destroy_subscription(self.sub)
 
 
+def wait_for_rejections(errors: Topic, expected: Any, timeout: float = 10.0) -> None:
+    """Until every text of ``expected`` was said on the errors topic ``errors`` — by text,
+    not by count: an earlier test's rejection may still be on its way there."""
+    said = lambda: " | ".join(m.data for _, m in list(errors.messages))  # noqa: E731
+    assert wait_for(lambda: all(e in said() for e in expected), timeout), said()
+
+
 def call_service(
     client: RosClient, srv_type: Any, name: str, request: Any, timeout: float = 10.0
 ) -> Any:

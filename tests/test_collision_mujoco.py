@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from behaviour_outcomes import check_handover, check_pick_box
 from conftest import ROOT
 
 from cartesio_cli.session import Session
@@ -367,25 +368,8 @@ def test_pick_box_with_the_constraint_keeps_its_outcome(tmp_path: Path) -> None:
     session.close()
     metrics = result.metrics
     print(metrics, f"{result.duration:.1f} s simulated in {result.wall:.1f} s")
-    # tests/test_pick_box.py's outcome, unchanged
-    assert result.success, result.message
-    assert [t.source for t in result.transitions] == [
-        "clear_knees", "reach_box", "squeeze_box", "lift_box", "load_wheeled", "turn_waist",
-        "release",
-    ]  # fmt: skip
-    assert robot.controller_name == "wheeled"
+    check_pick_box(result, robot, base0)  # tests/test_pick_box.py's outcome, unchanged
     assert robot.loop.controller.inequalities  # type: ignore[attr-defined]
-    assert metrics["front knee change (rad)"] >= 0.2
-    assert metrics["wheel slip in knee change (m)"] < 0.01
-    assert metrics["squeeze force (N)"] > 20.0
-    assert metrics["lift (m)"] >= 0.15
-    assert metrics["lowest box height in turn (m)"] >= 0.15
-    assert abs(metrics["pelvis yaw change (deg)"] - 90.0) <= 5.0
-    assert all(abs(spin) > 5.0 for spin in metrics["wheel turns (rad)"])
-    assert metrics["max side slip distance (m)"] <= 0.01
-    assert np.linalg.norm((sim.base_pose().translation - base0.translation)[:2]) < 0.05
-    assert metrics["box height after release (m)"] <= 0.02
-    assert metrics["pelvis tilt after release (deg)"] < 5.0
 
 
 @pytest.mark.slow
@@ -404,16 +388,4 @@ def test_handover_with_the_constraint_keeps_its_outcome(tmp_path: Path) -> None:
     session.close()
     metrics = result.metrics
     print(metrics, f"{result.duration:.1f} s simulated in {result.wall:.1f} s")
-    # tests/test_handover.py's outcome, unchanged
-    assert result.success, result.message
-    assert [t.source for t in result.transitions] == [
-        "reach_box", "squeeze_box", "lift_box", "switch_base", "turn_torso",
-    ]  # fmt: skip
-    assert metrics["squeeze force (N)"] > 15.0
-    assert metrics["lift (m)"] >= 0.15
-    assert metrics["worst box slip in turn (m)"] <= 0.04
-    assert metrics["hand speed after switch (mm/s)"] <= (
-        2.0 * metrics["hand speed before switch (mm/s)"] + 5.0
-    )
-    assert abs(metrics["torso yaw change, measured (deg)"] - 45.0) <= 5.0
-    assert metrics["pelvis tilt (deg)"] < 10.0
+    check_handover(result)  # tests/test_handover.py's outcome, unchanged

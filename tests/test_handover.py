@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from behaviour_outcomes import HANDOVER_STATES as STATES
+from behaviour_outcomes import check_handover
 from conftest import ROOT
 
 from cartesio_cli.behave import load_behaviour, run_behaviour
@@ -15,7 +17,6 @@ from cartesio_cli.behave.launch import open_session
 from cartesio_cli.behave.measure import yaw
 
 BEHAVIOUR = ROOT / "behaviors" / "handover.py"
-STATES = ["reach_box", "squeeze_box", "lift_box", "switch_base", "turn_torso"]
 
 
 def stack_with_box(tmp_path: Path, position: list[float]) -> Path:
@@ -87,14 +88,5 @@ def test_handover_in_mujoco_holds_the_box_by_friction() -> None:
     session.close()
     metrics = result.metrics
     print(metrics, f"{result.duration:.1f} s simulated in {result.wall:.1f} s")
-    assert result.success, result.message
-    assert [t.source for t in result.transitions] == STATES
-    assert metrics["squeeze force (N)"] > 15.0
-    assert metrics["lift (m)"] >= 0.15
-    assert metrics["worst box slip in turn (m)"] <= 0.04
-    assert metrics["hand speed after switch (mm/s)"] <= (
-        2.0 * metrics["hand speed before switch (mm/s)"] + 5.0
-    )
-    assert abs(metrics["torso yaw change, measured (deg)"] - 45.0) <= 5.0
-    assert metrics["pelvis tilt (deg)"] < 10.0
+    check_handover(result)
     assert result.wall < 60.0

@@ -20,6 +20,7 @@ from ros_harness import (  # first: it skips this module where ROS 2 is missing
     server_process,
     use_ros_env,
     wait_for,
+    wait_for_rejections,
 )
 
 # isort: split
@@ -118,8 +119,7 @@ def test_malformed_markers_are_refused_by_name_and_the_server_keeps_serving(
         "shape 'nan' pose[0]",
         "shape 'tilted' pose must end with a unit quaternion",
     )
-    texts = lambda: " | ".join(m.data for _, m in list(errors.messages))  # noqa: E731
-    assert wait_for(lambda: all(e in texts() for e in expected), 10.0), texts()
+    wait_for_rejections(errors, expected)
     assert not client.get_safety()["obstacles"]  # none of them was added
     assert client.get_task("Hand").get_task_state() in ("online", "reaching")
     errors.close()

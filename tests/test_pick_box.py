@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
+from behaviour_outcomes import check_pick_box
 from conftest import ROOT
 
 from cartesio_cli.behave import load_behaviour, run_behaviour
@@ -36,33 +36,7 @@ def test_pick_box_turn_and_put_down_in_mujoco() -> None:
     session.close()
     metrics = result.metrics
     print(metrics, f"{result.duration:.1f} s simulated in {result.wall:.1f} s")
-    assert result.success, result.message
-    assert [t.source for t in result.transitions] == [
-        "clear_knees",
-        "reach_box",
-        "squeeze_box",
-        "lift_box",
-        "load_wheeled",
-        "turn_waist",
-        "release",
-    ]
-    assert robot.controller_name == "wheeled"
-    # the paper's first step, measured on the simulated joints: each front knee moves, the
-    # front wheels roll to let it, no wheel slips on the floor or leaves it
-    assert metrics["front knee change (rad)"] >= 0.2
-    assert metrics["wheel slip in knee change (m)"] < 0.01
-    # held by friction only (the box is a free body; nothing welds it), high enough
-    assert metrics["squeeze force (N)"] > 20.0
-    assert metrics["lift (m)"] >= 0.15
-    assert metrics["lowest box height in turn (m)"] >= 0.15
-    # 90° ± 5° through the wheels: every wheel turned, on the spot, no side slip
-    assert abs(metrics["pelvis yaw change (deg)"] - 90.0) <= 5.0
-    assert all(abs(spin) > 5.0 for spin in metrics["wheel turns (rad)"])
-    assert metrics["max side slip distance (m)"] <= 0.01
-    assert np.linalg.norm((sim.base_pose().translation - base0.translation)[:2]) < 0.05
-    # the box rests on the ground again, the robot stands upright on its wheels
-    assert metrics["box height after release (m)"] <= 0.02
-    assert metrics["pelvis tilt after release (deg)"] < 5.0
+    check_pick_box(result, robot, base0)
 
 
 def test_a_box_out_of_reach_fails_at_once_with_a_clear_message(tmp_path: Path) -> None:

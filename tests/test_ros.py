@@ -34,6 +34,7 @@ from ros_harness import (  # first: it skips this module where ROS 2 is missing
     server_process,
     use_ros_env,
     wait_for,
+    wait_for_rejections,
 )
 
 # isort: split
@@ -346,10 +347,7 @@ def test_malformed_input_is_rejected_and_the_server_keeps_running(client: RosCli
         "unknown joint 'panda_joint42'",
         "2 names but 1 positions",
     )
-    # wait for every rejection by its text, not by count: a previous test's rejection may
-    # still be on its way to the errors topic
-    texts = lambda: " | ".join(m.data for _, m in list(errors.messages))  # noqa: E731
-    assert wait_for(lambda: all(e in texts() for e in expected), 10.0), texts()
+    wait_for_rejections(errors, expected)
     client.ros.node.destroy_publisher(reference)
     client.ros.node.destroy_publisher(posture)
 
