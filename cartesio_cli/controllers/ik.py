@@ -18,7 +18,6 @@ from cartesio_cli.tasks.collision import (
     WITNESSES_SHOWN,
     CollisionAvoidance,
     InequalityConstraint,
-    SceneUser,
 )
 from cartesio_cli.tasks.factory import TaskFactory
 from cartesio_cli.tasks.limits import BoundConstraint
@@ -143,11 +142,7 @@ class IkController(CartesianInterface):
     def _give_scene(self, robot: RobotModel, problem: Problem) -> None:
         """Hand the robot file's and the stack's scene objects to the items that avoid them
         (parsed only when one does: a stack without collision avoidance is untouched)."""
-        users = [
-            item
-            for item in (*self.tasks.values(), *self.inequalities)
-            if isinstance(item, SceneUser)
-        ]
+        users = self._scene_users()
         if not users:
             return
         objects: list[SceneObject] = []

@@ -19,7 +19,7 @@ import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
@@ -181,14 +181,6 @@ def _check(spec: TaskSpec) -> None:
 
 
 # --------------------------------------------------------------------------- the shared part
-
-
-@runtime_checkable
-class SceneUser(Protocol):
-    """A stack item that avoids the scene's objects: the controller hands them over."""
-
-    def use_scene(self, objects: Sequence[SceneObject], source: Path | None = None) -> None:
-        """Take the scene objects (robot file's and stack's) into account."""
 
 
 def _expand_path(raw: str, spec: TaskSpec, key: str) -> Path:
