@@ -13,6 +13,7 @@ a mistake (a reference 10 km away, a limit of 1e-300), never a legitimate wish.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -101,18 +102,16 @@ def number(
     **where: Any,
 ) -> float:
     """A finite real number in ``[low, high]`` (``(low, high]`` with ``low_open``)."""
-    bracket = "(" if low_open else "["
-    span = f"in {bracket}{low:g}, {high:g}]" if math.isfinite(low) or math.isfinite(high) else ""
-    rule = f"a finite number {span}".rstrip()
-    if not is_real(value):
-        raise _fail(what, rule, value, **where)
-    try:
-        x = float(value)
-    except OverflowError:
-        raise _fail(what, rule, value, **where) from None
+    x = math.nan
+    if is_real(value):
+        with contextlib.suppress(OverflowError):
+            x = float(value)
     below = x <= low if low_open else x < low
     if not math.isfinite(x) or below or x > high:
-        raise _fail(what, rule, value, **where)
+        bracket = "(" if low_open else "["
+        finite = math.isfinite(low) or math.isfinite(high)
+        span = f" in {bracket}{low:g}, {high:g}]" if finite else ""
+        raise _fail(what, f"a finite number{span}", value, **where)
     return x
 
 
@@ -195,6 +194,8 @@ def vector(
 ) -> np.ndarray:
     """``size`` finite numbers, each within ``±bound``."""
     items = sequence(value, what, size, size, **where)
+    if all(type(x) is float and math.isfinite(x) and -bound <= x <= bound for x in items):
+        return np.asarray(items, dtype=float)  # the common case; else the culprit is named:
     for i, item in enumerate(items):
         number(item, f"{what}[{i}]", -bound, bound, **where)
     return np.asarray(items, dtype=float)
@@ -219,14 +220,21 @@ def array(
     return result
 
 
+_IDENTITY3 = np.eye(3)
+
+
 def se3(value: Any, what: str = "pose", **where: Any) -> pin.SE3:
     """A finite ``pinocchio.SE3`` with a proper rotation (orthonormal, det +1)."""
     if not isinstance(value, pin.SE3):
         raise CartesioError(f"{what} must be a pinocchio.SE3, got {type(value).__name__}", **where)
-    translation = array(value.translation, f"{what} translation", (3,), **where)
-    rotation = array(value.rotation, f"{what} rotation", (3, 3), 2.0, **where)
-    orthonormal = float(np.abs(rotation.T @ rotation - np.eye(3)).max()) <= 1e-6
-    if not orthonormal or np.linalg.det(rotation) < 0:
+    translation, rotation = value.translation, value.rotation
+    if not float(np.abs(translation).max()) <= MAX_COORDINATE:  # NaN too: then named
+        array(translation, f"{what} translation", (3,), **where)
+    if not float(np.abs(rotation).max()) <= 2.0:
+        array(rotation, f"{what} rotation", (3, 3), 2.0, **where)
+    orthonormal = float(np.abs(rotation.T @ rotation - _IDENTITY3).max()) <= 1e-6
+    (a, b, c), (d, e, f), (g, h, i) = rotation.tolist()
+    if not orthonormal or a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0:
         raise CartesioError(f"{what} rotation is not a rotation matrix", **where)
     return pin.SE3(rotation, translation)
 

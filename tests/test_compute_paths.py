@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import controller, robot, run
+from conftest import ROOT, controller, robot, run
 from scipy.linalg import lapack, null_space
 
 from cartesio_cli.controllers.ik import IkController
@@ -234,3 +234,39 @@ def test_a_shrunk_null_space_is_orthonormal_and_the_complete_qrs() -> None:
     assert solver._shrink_null_space(None, repeated, np.ones(7)).shape == (7, 4)
     full = rng.standard_normal((8, 7))  # every direction fixed
     assert solver._shrink_null_space(None, full, np.ones(8)).shape == (7, 0)
+
+
+@pytest.mark.parametrize("stack", ["centauro", "g1_handover", "centauro_wheeled"])
+def test_the_live_row_is_the_snapshots_row(stack: str) -> None:
+    """The control process writes each tick's row straight from the loop
+    (``RowEncoder.encode_live``): it must be, to the bit, the row of the tick's snapshot,
+    with tasks moving, one in velocity mode, one disabled, one in another base link."""
+    from cartesio_cli.record.layout import RowEncoder, StringTable, layout_for
+    from cartesio_cli.runtime.snapshot import take_snapshot, task_frames
+    from cartesio_cli.session import Session
+
+    session = Session.build(ROOT / "stacks" / f"{stack}.yaml")
+    loop = session.loop
+    ci = loop.controller
+    handles = [ci.get_task(n) for n in ci.get_task_list()]
+    movable = [h for h in handles if hasattr(h, "get_distal_link")]
+    moving, streaming, switched, disabled = movable[-4:]
+    reference, _ = moving.get_pose_reference()
+    moving.set_pose_reference(_moved(reference, [0.02, 0.0, 0.01]))
+    streaming.set_control_mode("velocity")
+    streaming.set_velocity_reference(np.array([0.0, 0.0, 0.02, 0.0, 0.0, 0.1]))
+    if hasattr(switched, "set_base_link") and switched.get_base_link() == "world":
+        switched.set_base_link(next(h.get_distal_link() for h in movable if h is not switched))
+    disabled.set_control_mode("disabled")
+    frames = task_frames(loop)
+    for _ in range(20):
+        loop.tick()
+    snapshot = take_snapshot(loop, loop.last_compute_time, frames, 12.5)
+    assert snapshot.tasks[moving.name].state == "reaching"
+    layout = layout_for(loop, snapshot)
+    encoder = RowEncoder(layout, StringTable(lambda code, text: None))
+    expected, live = np.full(layout.width, np.nan), np.full(layout.width, np.nan)
+    encoder.encode(snapshot, 12.5, expected)
+    encoder.encode_live(loop, 12.5, live)
+    assert not np.isnan(live).any()
+    np.testing.assert_array_equal(live, expected)

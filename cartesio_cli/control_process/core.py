@@ -37,8 +37,9 @@ from cartesio_cli.realtime.shm import BroadcastRing, ByteQueue, Segment
 from cartesio_cli.record.layout import Layout, RowEncoder, StringTable, layout_for
 from cartesio_cli.ros.bridge import jsonable
 from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.loop import ControlLoop
 from cartesio_cli.runtime.runner import TimingStats
-from cartesio_cli.runtime.snapshot import Snapshot, take_snapshot
+from cartesio_cli.runtime.snapshot import take_snapshot
 from cartesio_cli.session import Session
 from cartesio_cli.validation import quote
 
@@ -142,7 +143,7 @@ class ControlCore:
         self.frames = frames  # link poses in every snapshot (the recorder part reads them too)
         self.timing = TimingStats(self.loop.dt, 100_000)
         self.running = False
-        self._sinks: list[Callable[[Snapshot], None]] = []
+        self._sinks: list[Callable[[ControlLoop, float], None]] = []
         self._clients: list[ClientLink] = []
         self._joining: collections.deque[ClientLink] = collections.deque()
         self._done: collections.deque[tuple[int, Any, Future[Any]]] = collections.deque()
@@ -158,7 +159,7 @@ class ControlCore:
         self._controller_id = id(self.loop.controller)
         self._fits = True  # the running controller's snapshots fit the ring's slots
         self._row = np.zeros(self.ring.payload_floats)
-        self._publish(first)
+        self._publish(time.perf_counter())
         self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         try:
             self._listener.bind(protocol.address(name))
@@ -195,28 +196,33 @@ class ControlCore:
         self._catalog = Catalog(self.ring.written, data, dict(self._catalog.strings))
         self.ring.put_event(protocol.event("layout", layout=data))
 
-    def _publish(self, snapshot: Snapshot) -> None:
-        if id(self.loop.controller) != self._controller_id:  # tasks may differ: a new layout?
-            self._controller_id = id(self.loop.controller)
+    def _publish(self, started: float) -> None:
+        """The tick's row into the ring, written straight from the loop's state (a
+        :class:`Snapshot` is built only to check the layout after a controller swap), then
+        the sinks."""
+        loop = self.loop
+        if id(loop.controller) != self._controller_id:  # tasks may differ: a new layout?
+            self._controller_id = id(loop.controller)
             self._fits = True
+            snapshot = take_snapshot(loop, loop.last_compute_time, self.frames, started)
             if not self._encoder.matches(snapshot):
                 version = self._layout.version + 1
                 try:
-                    self._use_layout(layout_for(self.loop, snapshot, version=version))
+                    self._use_layout(layout_for(loop, snapshot, version=version))
                 except CartesioError as exc:  # too wide for the ring: the loop goes on
-                    self.loop.faults.record("snapshot layout", exc)
+                    loop.faults.record("snapshot layout", exc)
                     self._fits = False
         if not self._fits:
             return  # this controller's snapshots do not fit the ring (a fault says so)
         row = self._row[: self._layout.width]
-        wall = snapshot.started if snapshot.started is not None else time.perf_counter()
-        self._encoder.encode(snapshot, wall, row)
+        self._encoder.encode_live(loop, started, row)
         self.ring.put_row(row)
         for sink in self._sinks:
-            sink(snapshot)
+            sink(loop, started)
 
-    def add_sink(self, sink: Callable[[Snapshot], None]) -> None:
-        """Call ``sink(snapshot)`` on the loop thread after each tick (must not block)."""
+    def add_sink(self, sink: Callable[[ControlLoop, float], None]) -> None:
+        """Call ``sink(loop, started)`` on the loop thread after each tick that began at
+        ``started`` (must not block)."""
         self._sinks.append(sink)
 
     # ------------------------------------------------------------------ doorman thread
@@ -445,7 +451,7 @@ class ControlCore:
                 ring.status[STATUS["beat_ns"]] = time.monotonic_ns()
                 self._take_commands()
                 loop.tick()
-                self._publish(take_snapshot(loop, loop.last_compute_time, self.frames, start))
+                self._publish(start)
                 self._send_replies()
                 self._wake_clients()
                 self._account(start, time.perf_counter() - start)

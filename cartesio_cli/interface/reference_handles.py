@@ -205,6 +205,15 @@ class ReferenceHandle(TaskHandle):
         """The current reference pose and twist (in the base link)."""
         return self._read_reference(), self._velocity_reference()
 
+    def write_pose_row(self, out: np.ndarray) -> None:
+        """Write the reference pose, the current pose (each as x, y, z, qx, qy, qz, qw, in
+        the base link) and the reference twist into ``out[:20]``: a snapshot row's pose
+        block, filled each tick by the control process."""
+        reference, twist = self.get_pose_reference()
+        out[:7] = pin.SE3ToXYZQUAT(reference)
+        out[7:14] = pin.SE3ToXYZQUAT(self.get_current_pose())
+        out[14:20] = twist
+
     def get_task_state(self) -> TaskState:
         """``reaching`` while a target, waypoints or a velocity command are under way."""
         return TaskState.ONLINE if isinstance(self.motion, Holding) else TaskState.REACHING
@@ -365,6 +374,12 @@ class LinkPoseHandle(ReferenceHandle):
     def get_distal_link(self) -> str:
         """The link the task moves."""
         return self.ctask.distal_link
+
+    def write_pose_row(self, out: np.ndarray) -> None:
+        task = self.ctask  # read in place: no copies of the reference and twist
+        out[:7] = pin.SE3ToXYZQUAT(task.reference)
+        out[7:14] = pin.SE3ToXYZQUAT(task.current_pose())
+        out[14:20] = task.velocity_reference
 
     def properties(self) -> dict[str, Any]:
         props = super().properties()

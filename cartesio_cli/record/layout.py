@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli.interface.handles import PosturalHandle, ReferenceHandle
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
 
 #: Contact pairs per row on MuJoCo (more are dropped from the row, and counted).
@@ -198,6 +199,9 @@ class RowEncoder:
         self._tasks = [(t.offset, t.rows, t.has_pose, len(t.posture)) for t in layout.tasks]
         self._names = [t.name for t in layout.tasks]
         self._postures = [t.posture for t in layout.tasks]
+        self._bound: Any = None  # the controller encode_live's plan was made for
+        self._plan: list[tuple[Any, Any, int, int, int, int]] = []
+        self._frame_ids: list[int] = []
 
     def matches(self, snapshot: Snapshot) -> bool:
         """Whether the snapshot still has this layout's tasks and sizes."""
@@ -219,30 +223,16 @@ class RowEncoder:
         """Write one snapshot into ``row`` (length ``layout.width``)."""
         code = self.strings.code
         to_xyzquat = pin.SE3ToXYZQUAT
-        lay = self.layout
-        row[0] = snapshot.tick
-        row[1] = snapshot.time
-        row[2] = snapshot.compute_time
-        row[3] = wall
+        self._head(row, snapshot.tick, snapshot.time, snapshot.compute_time, wall)
         row[4] = code(snapshot.controller)
         row[5] = code(snapshot.solver_status)
-        o = lay.q_offset
-        nq, nv = lay.nq, lay.nv
-        row[o : o + nq] = snapshot.q
-        row[o + nq : o + nq + nv] = snapshot.v
-        row[o + nq + nv : o + nq + nv + 3] = snapshot.com
+        self._state(row, snapshot.q, snapshot.v, snapshot.com)
         for task, (o, rows, has_pose, joints) in zip(
             snapshot.tasks.values(), self._tasks, strict=True
         ):
-            row[o] = task.active
-            row[o + 1] = task.lambda_
-            row[o + 2] = code(task.control_mode)
-            row[o + 3] = code(task.state)
-            row[o + 4] = code(task.base_link)
-            o += 5
-            row[o : o + rows] = task.weight
-            row[o + rows : o + 2 * rows] = task.error
-            o += 2 * rows
+            self._task_head(row, o, task.active, task.lambda_, task.weight, task.error)
+            self._task_codes(row, o, task.control_mode, task.state, task.base_link)
+            o += 5 + 2 * rows
             if has_pose:
                 row[o : o + 7] = to_xyzquat(task.reference)
                 row[o + 7 : o + 14] = to_xyzquat(task.pose)
@@ -250,12 +240,91 @@ class RowEncoder:
                 o += 20
             if joints:
                 row[o : o + joints] = list(task.posture_reference.values())  # type: ignore[union-attr]
-        o = lay.frames_offset
-        for name in lay.frames:
-            row[o : o + 7] = to_xyzquat(snapshot.frames[name])
+        self._frames(row, snapshot.frames)
+        if self.sim is not None:
+            self._encode_sim(row)
+
+    def encode_live(self, loop: Any, started: float, row: np.ndarray) -> None:
+        """Write the state of ``loop`` now into ``row``: what :meth:`encode` writes for
+        ``take_snapshot(loop, loop.last_compute_time, layout.frames, started)``, without
+        building the snapshot (the control process's per-tick path: no task or pose objects,
+        no copies). The layout must be the running controller's (:meth:`matches` after a
+        controller swap)."""
+        controller, robot = loop.controller, loop.robot
+        if self._bound is not controller:
+            self._bind(controller, robot)
+        code = self.strings.code
+        self._head(row, loop.ticks, loop.time, loop.last_compute_time, started)
+        row[4] = code(controller.name)
+        row[5] = code(controller.last_result.status)
+        self._state(row, loop.q, loop.v, robot.com())
+        for handle, task, o, rows, pose_at, joints in self._plan:
+            self._task_head(row, o, task.active, task.lambda_, task.weights, task.e[task.rows])
+            if pose_at:  # a ReferenceHandle
+                mode, state = handle.get_control_mode().value, handle.get_task_state().value
+                self._task_codes(row, o, mode, state, handle.get_base_link())
+                handle.write_pose_row(row[pose_at : pose_at + 20])
+            else:
+                self._task_codes(row, o, "position", "online", "world")
+            if joints:
+                end = o + 5 + 2 * rows + (20 if pose_at else 0)
+                row[end : end + joints] = list(handle.get_reference_posture().values())
+        o = self.layout.frames_offset
+        for frame in self._frame_ids:
+            row[o : o + 7] = pin.SE3ToXYZQUAT(robot.data.oMf[frame])
             o += 7
         if self.sim is not None:
             self._encode_sim(row)
+
+    def _bind(self, controller: Any, robot: Any) -> None:
+        """Resolve, once per controller, each task's handle and where its blocks sit."""
+        self._plan = []
+        for name, (o, rows, has_pose, joints) in zip(self._names, self._tasks, strict=True):
+            handle = controller.get_task(name)
+            if has_pose and not isinstance(handle, ReferenceHandle):
+                raise TypeError(f"task '{name}' has a pose block but no pose reference")
+            if joints and not isinstance(handle, PosturalHandle):
+                raise TypeError(f"task '{name}' has a posture block but no posture reference")
+            pose_at = o + 5 + 2 * rows if has_pose else 0
+            self._plan.append((handle, handle.task, o, rows, pose_at, joints))
+        self._frame_ids = [robot.frame_id(name) for name in self.layout.frames]
+        self._bound = controller
+
+    # One place for each block of the row, shared by both encoders.
+    @staticmethod
+    def _head(row: np.ndarray, tick: int, time: float, compute: float, wall: float) -> None:
+        row[0] = tick
+        row[1] = time
+        row[2] = compute
+        row[3] = wall
+
+    def _state(self, row: np.ndarray, q: np.ndarray, v: np.ndarray, com: np.ndarray) -> None:
+        o, nq, nv = self.layout.q_offset, self.layout.nq, self.layout.nv
+        row[o : o + nq] = q
+        row[o + nq : o + nq + nv] = v
+        row[o + nq + nv : o + nq + nv + 3] = com
+
+    @staticmethod
+    def _task_head(
+        row: np.ndarray, o: int, active: bool, gain: float, weight: Any, error: Any
+    ) -> None:
+        rows = len(error)
+        row[o] = active
+        row[o + 1] = gain
+        row[o + 5 : o + 5 + rows] = weight
+        row[o + 5 + rows : o + 5 + 2 * rows] = error
+
+    def _task_codes(self, row: np.ndarray, o: int, mode: str, state: str, base: str) -> None:
+        code = self.strings.code
+        row[o + 2] = code(mode)
+        row[o + 3] = code(state)
+        row[o + 4] = code(base)
+
+    def _frames(self, row: np.ndarray, frames: dict[str, pin.SE3]) -> None:
+        o = self.layout.frames_offset
+        for name in self.layout.frames:
+            row[o : o + 7] = pin.SE3ToXYZQUAT(frames[name])
+            o += 7
 
     def _encode_sim(self, row: np.ndarray) -> None:
         lay, sim = self.layout, self.sim

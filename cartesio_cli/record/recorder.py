@@ -99,6 +99,7 @@ class Recorder:
         self._frames: tuple[str, ...] = ()
         self._sim: Any = None
         self._layout_version = 0
+        self._encoded_controller: Any = None  # the controller record_tick's layout is for
         self._previous_sigterm: Any = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -125,6 +126,7 @@ class Recorder:
         width = max(layout.width * 2, 64) + 2
         self._ring = Ring.create(self.slots, width)
         self._use_layout(layout)
+        self._encoded_controller = loop.controller
         tf_every = max(1, int(round(1.0 / (loop.dt * self.tf_rate)))) if self.tf_rate > 0 else 0
         config = {
             "path": str(self.path.resolve()),
@@ -280,6 +282,22 @@ class Recorder:
         encoder.encode(snapshot, wall, row)
         ring.put_row(row, block=self._block(), alive=self._alive)
 
+    def record_tick(self, loop: Any, started: float) -> None:
+        """Record the tick ``loop`` has just made, which began at ``started`` (a runner's sink,
+        on the loop thread): its row is written straight from the loop's state, no snapshot
+        built, except to check the layout once after a controller swap."""
+        if loop.ticks % self.every:
+            return
+        if loop.controller is not self._encoded_controller:
+            self._encoded_controller = loop.controller
+            self.record_snapshot(take_snapshot(loop, loop.last_compute_time, self._frames, started))
+            return
+        encoder, ring = self._encoder, self._ring
+        if encoder is None or ring is None or not self._alive.is_set():
+            return
+        encoder.encode_live(loop, started, self._row)
+        ring.put_row(self._row, block=self._block(), alive=self._alive)
+
     def observe(self, loop: Any) -> None:
         """Session observer (offline runs): snapshot the loop after its tick and record it."""
         if loop.ticks % self.every:
@@ -347,8 +365,9 @@ def attach_recorder(
 
     Offline (``runner`` None): the recorder becomes a session observer and the bag is closed
     when the session closes (end of :meth:`Session.run`). With a
-    :class:`~cartesio_cli.runtime.runner.RealtimeRunner` (not started yet) it records every
-    published snapshot on the loop thread, dropping rather than blocking; the bag closes with
+    :class:`~cartesio_cli.runtime.runner.RealtimeRunner` or a control process's
+    :class:`~cartesio_cli.control_process.core.ControlCore` (not started yet) it records
+    every published tick on the loop thread, dropping rather than blocking; the bag closes with
     the session (or call :meth:`Recorder.close` after :meth:`RealtimeRunner.stop`). Commands
     are recorded in both cases. ``options`` go to :class:`Recorder` (``storage``,
     ``flush_interval``, ...).
@@ -386,7 +405,7 @@ class BagRecording:
         loop.command_listeners.append(recorder.on_command)
         loop.transition_listeners.append(recorder.record_transition)
         if runner is not None:
-            runner.add_sink(recorder.record_snapshot)  # on the loop thread: a shared-memory copy
+            runner.add_sink(recorder.record_tick)  # on the loop thread: a shared-memory copy
         else:
             session.observers.append(recorder.observe)
         self.recorder = recorder

@@ -161,7 +161,7 @@ class RealtimeRunner:
         self.dropped = 0
         self.error: BaseException | None = None
         self._subscribers: list[queue.Queue[Snapshot]] = []
-        self._sinks: list[Callable[[Snapshot], None]] = []
+        self._sinks: list[Callable[[ControlLoop, float], None]] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._published = threading.Condition()
@@ -207,8 +207,9 @@ class RealtimeRunner:
         self._subscribers.append(q)
         return q
 
-    def add_sink(self, sink: Callable[[Snapshot], None]) -> None:
-        """Call ``sink(snapshot)`` on the loop thread after each publish (must not block)."""
+    def add_sink(self, sink: Callable[[ControlLoop, float], None]) -> None:
+        """Call ``sink(loop, started)`` on the loop thread after each published tick that
+        began at ``started`` (must not block)."""
         self._sinks.append(sink)
 
     def unsubscribe(self, q: queue.Queue[Snapshot]) -> None:
@@ -260,5 +261,6 @@ class RealtimeRunner:
                 q.put_nowait(snapshot)
             except queue.Full:
                 self.dropped += 1
+        started = snapshot.started if snapshot.started is not None else time.perf_counter()
         for sink in self._sinks:
-            sink(snapshot)
+            sink(self.loop, started)
