@@ -1,4 +1,4 @@
-"""ROS 2 end-to-end latency and loop jitter of a cartesio server (three or four processes).
+"""ROS 2 end-to-end latency and loop jitter of a cartesio server (three to six processes).
 
     .venv/bin/python bench/bench_ros.py [--samples 150] [--flood-rate 5000] [--json out.json]
 
@@ -18,8 +18,11 @@ process probes it:
 Scenarios: ``quiet`` (the probe only), ``flood`` (one more process publishing, at
 ``--flood-rate``, the unchanged reference of a second Cartesian task — ``Elbow``, like a
 teleoperation stream — or with ``--flood posture`` the Postural posture; the arm stays at
-rest either way) and ``record`` (the flood, with the control process recording the run to a
-bag); and, as the machine's baseline, the control process alone for 10 s (no client at all).
+rest either way), ``record`` (the flood, with the control process recording the run to a
+bag) and ``web`` (the recording flood, plus the 3-D page served by a process of its own
+attached to the control process, as ``cartesio run --web`` serves it, and open in a headless
+Chromium for the whole scenario: :mod:`web_peer`; skipped without Chromium); and, as the
+machine's baseline, the control process alone for 10 s (no client at all).
 Every process: discovery on this host only, a private domain id, logs in a temp folder.
 """
 
@@ -28,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -58,6 +62,21 @@ STEP = 1e-3  # m
 MOVING = 2e-5  # rad/s: the first tick of a 1 mm jerk-limited step moves ~1e-4 rad/s
 AT_REST = 2e-6  # rad/s
 STOP = threading.Event()  # the flood process ends on SIGINT, after printing its count
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"  # Debian's, as tests/test_web.py
+# As tests/test_web.py starts it: no network chatter, a fresh profile, WebGL on the CPU.
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--use-gl=angle",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--window-size=900,650",
+]
 
 
 # ---------------------------------------------------------------------- flood process
@@ -273,15 +292,65 @@ def _start_server(
     )
 
 
-def _stop(process: subprocess.Popen[str]) -> str:
+def _stop(process: subprocess.Popen[str], sig: int = signal.SIGINT) -> str:
+    """Stop ``process`` (``sig``, SIGKILL after 20 s); the rest of its output."""
     if process.poll() is None:
-        process.send_signal(signal.SIGINT)
+        process.send_signal(sig)
         try:
             process.wait(20)
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait(5)
     return process.stdout.read() if process.stdout else ""
+
+
+def _expect(process: subprocess.Popen[str], prefix: str) -> str:
+    """The rest of ``process``'s next output line starting with ``prefix``.
+
+    Waits no longer than the process lives (the web process ends itself when it cannot say).
+    """
+    assert process.stdout is not None
+    seen = []
+    for line in process.stdout:
+        if line.startswith(prefix):
+            return line[len(prefix) :].strip()
+        seen.append(line)
+    raise RuntimeError(f"no {prefix!r} from {process.args}: {''.join(seen)[-2000:]}")
+
+
+def _start_web(
+    core: str, env: dict[str, str], folder: Path
+) -> tuple[subprocess.Popen[str], subprocess.Popen[str]]:
+    """The web process serving control process ``core``'s page on a free port, and a
+    headless Chromium on it, once the page's script runs in it (:mod:`web_peer`)."""
+    with (folder / "web.log").open("w") as log:
+        web = subprocess.Popen(
+            [sys.executable, str(Path(__file__).with_name("web_peer.py")), core],
+            env=env,
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=log,
+            text=True,
+        )
+    try:
+        url = _expect(web, "url: ")
+        with (folder / "chromium.log").open("w") as log:
+            browser = subprocess.Popen(
+                [CHROMIUM, *CHROMIUM_ARGS, f"--user-data-dir={folder / 'chromium'}", url],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+    except BaseException:
+        _stop(web)
+        raise
+    try:
+        _expect(web, "connected: ")
+    except BaseException:
+        _stop(web)
+        _stop(browser, signal.SIGTERM)
+        raise
+    return web, browser
 
 
 def scenario(
@@ -291,8 +360,10 @@ def scenario(
     folder: Path,
     kind: str = "pose",
     options: list[str] | None = None,
+    web: bool = False,
 ) -> dict[str, Any]:
-    """One fresh server (with ``options``), the probe, and optionally the flood."""
+    """One fresh server (with ``options``), the probe, and optionally the flood and (``web``)
+    the web page, open in a headless Chromium."""
     domain = 1 + (os.getpid() + 7 * len(name)) % 100
     env = dict(os.environ)
     env.update(
@@ -304,11 +375,22 @@ def scenario(
     stack = folder / "bench_ros.yaml"
     stack.write_text(yaml.safe_dump(STACK))
     budget = 30.0 + samples * 0.5
-    server = _start_server(stack, env, budget + 60.0, options or [])
+    options = list(options or [])
+    core = f"bench-web-{os.getpid()}"
+    if web:
+        from web_peer import CONNECT_TIMEOUT  # bench/ is on sys.path when run as a script
+
+        budget += CONNECT_TIMEOUT
+        options += ["--name", core]  # the web process attaches to it by this name
+    server = _start_server(stack, env, budget + 60.0, options)
     flooder: subprocess.Popen[str] | None = None
     probe: Probe | None = None
+    pages: tuple[subprocess.Popen[str], subprocess.Popen[str]] | None = None
+    page_report: dict[str, Any] | None = None
     try:
-        probe = Probe()
+        probe = Probe()  # once the server is ready
+        if web:
+            pages = _start_web(core, env, folder)
         if flood_rate > 0:
             flooder = subprocess.Popen(
                 [sys.executable, __file__, "--flood-only", str(flood_rate), str(budget), kind],
@@ -349,9 +431,17 @@ def scenario(
                 result_flood = json.loads(lines[-1])
                 if "result" in locals():
                     result["flood"] = result_flood
+        if pages is not None:
+            lines = [line for line in _stop(pages[0]).splitlines() if line.startswith("{")]
+            _stop(pages[1], signal.SIGTERM)  # after the web process's count, not during it
+            if lines:
+                page_report = json.loads(lines[-1])
         if probe is not None:
             probe.close()
         output = _stop(server)
+    if page_report is not None:
+        # open for the whole scenario: at least one browser at every sample
+        result["web"] = {**page_report, "page_open": page_report["clients_min"] >= 1}
     timing = [line for line in output.splitlines() if line.startswith("timing: ")]
     if timing:
         result["loop_total"] = _loop_figures(json.loads(timing[-1][len("timing: ") :]))
@@ -376,7 +466,7 @@ def main() -> None:
     )
     parser.add_argument("--rt-cpu", type=int, help="pin the control process to this CPU")
     parser.add_argument(
-        "--scenarios", nargs="+", help="only these (quiet, flood, record, threaded_...)"
+        "--scenarios", nargs="+", help="only these (quiet, flood, record, web, threaded_...)"
     )
     args = parser.parse_args()
     if args.flood_only:
@@ -403,6 +493,7 @@ def main() -> None:
             ("quiet", 0.0, rt),
             ("flood", args.flood_rate, rt),
             ("record", args.flood_rate, [*rt, "--record", str(folder / "bag")]),
+            ("web", args.flood_rate, [*rt, "--record", str(folder / "bag_web")]),
         ]
         if args.threaded:
             scenarios += [
@@ -411,9 +502,14 @@ def main() -> None:
             ]
         if args.scenarios:
             scenarios = [s for s in scenarios if s[0] in args.scenarios]
+        if not Path(CHROMIUM).exists() and any(s[0] == "web" for s in scenarios):
+            print(f"skipping web: no Chromium at {CHROMIUM}", file=sys.stderr, flush=True)
+            scenarios = [s for s in scenarios if s[0] != "web"]
         for name, rate, options in scenarios:
             print(f"scenario {name}...", file=sys.stderr, flush=True)
-            results[name] = scenario(name, args.samples, rate, folder, args.flood, options)
+            results[name] = scenario(
+                name, args.samples, rate, folder, args.flood, options, web=name == "web"
+            )
         base = results["baseline"]["jitter_rms_ms"]
         # During the probe's steps (the bridge's heartbeat: its last 10,000 ticks), and over
         # the control process's whole life (bridge start-up and discovery included).
