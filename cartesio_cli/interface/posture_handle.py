@@ -47,6 +47,11 @@ class PosturalHandle(TaskHandle):
         """The reference position of every joint."""
         return self._posture(self.ptask.reference)
 
+    def write_posture_row(self, out: np.ndarray) -> None:
+        """The reference positions of :meth:`get_reference_posture`, in its order, into
+        ``out`` (a snapshot row's posture block, filled each tick by the control process)."""
+        np.take(self.ptask.reference, self._posture_layout()[1], out=out)
+
     def get_current_posture(self) -> dict[str, float]:
         """The position of every joint now."""
         return self._posture(self._ci.robot.q)

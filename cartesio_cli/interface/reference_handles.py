@@ -413,6 +413,11 @@ class CartesianHandle(LinkPoseHandle):
         self.ctask.velocity_reference[:] = 0.0
 
 
+# A point's pose block (reference, current pose, twist) before its positions are written:
+# identity quaternions (x, y, z, w) and no angular velocity.
+_POINT_ROW = np.array([0.0] * 6 + [1.0] + [0.0] * 6 + [1.0] + [0.0] * 6)
+
+
 class PointHandle(ReferenceHandle):
     """A point in the world (the centre of mass...): a position reference, same filter and
     modes as a pose (its rotation is ignored)."""
@@ -435,6 +440,13 @@ class PointHandle(ReferenceHandle):
 
     def get_current_pose(self) -> pin.SE3:
         return pin.SE3(np.eye(3), self.get_current_position())
+
+    def write_pose_row(self, out: np.ndarray) -> None:
+        task = self.point_task  # the poses' rotations are the identity, the twist linear
+        out[:20] = _POINT_ROW
+        out[:3] = task.reference
+        out[7:10] = task.current_position()
+        out[14:17] = task.velocity_reference
 
     def set_position_reference(self, position: Sequence[float]) -> None:
         """Move the point to ``position`` (world)."""

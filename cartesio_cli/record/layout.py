@@ -268,7 +268,7 @@ class RowEncoder:
                 self._task_codes(row, o, "position", "online", "world")
             if joints:
                 end = o + 5 + 2 * rows + (20 if pose_at else 0)
-                row[end : end + joints] = list(handle.get_reference_posture().values())
+                handle.write_posture_row(row[end : end + joints])
         o = self.layout.frames_offset
         for frame in self._frame_ids:
             row[o : o + 7] = pin.SE3ToXYZQUAT(robot.data.oMf[frame])
