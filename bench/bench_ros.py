@@ -23,6 +23,12 @@ bag) and ``web`` (the recording flood, plus the 3-D page served by a process of 
 attached to the control process, as ``cartesio run --web`` serves it, and open in a headless
 Chromium for the whole scenario: :mod:`web_peer`; skipped without Chromium); and, as the
 machine's baseline, the control process alone for 10 s (no client at all).
+The other machine baseline, ``dds_floor`` (:mod:`dds_floor`), is the floor of one ROS 2 hop
+on this host: two fresh rclpy processes on events executors (as the bridge's reference
+topics) ping-pong a PoseStamped at 200 Hz, one way being half the round trip (run even when
+``--scenarios`` leaves the ROS scenarios out). It is there because the issue's target,
+reference -> solution p99 <= 2 ms, includes one such hop plus the wait for the next 1 ms tick,
+so the floor tells whether the target is reachable on this machine at all.
 Every process: discovery on this host only, a private domain id, logs in a temp folder.
 """
 
@@ -353,6 +359,20 @@ def _start_web(
     return web, browser
 
 
+def _ros_env(name: str, folder: Path) -> dict[str, str]:
+    """The environment of ``name``'s ROS processes (this one's too, from now on): discovery
+    on this host only, a private domain id, logs in ``folder``."""
+    domain = 1 + (os.getpid() + 7 * len(name)) % 100
+    env = dict(os.environ)
+    env.update(
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_DOMAIN_ID=str(domain),
+        ROS_LOG_DIR=str(folder / "log"),
+    )
+    os.environ.update({k: v for k, v in env.items() if k.startswith("ROS_")})
+    return env
+
+
 def scenario(
     name: str,
     samples: int,
@@ -364,14 +384,7 @@ def scenario(
 ) -> dict[str, Any]:
     """One fresh server (with ``options``), the probe, and optionally the flood and (``web``)
     the web page, open in a headless Chromium."""
-    domain = 1 + (os.getpid() + 7 * len(name)) % 100
-    env = dict(os.environ)
-    env.update(
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        ROS_DOMAIN_ID=str(domain),
-        ROS_LOG_DIR=str(folder / "log"),
-    )
-    os.environ.update({k: v for k, v in env.items() if k.startswith("ROS_")})
+    env = _ros_env(name, folder)
     stack = folder / "bench_ros.yaml"
     stack.write_text(yaml.safe_dump(STACK))
     budget = 30.0 + samples * 0.5
@@ -489,6 +502,10 @@ def main() -> None:
         folder = Path(tmp)
         print("baseline (the control process alone)...", file=sys.stderr, flush=True)
         results["baseline"] = bare(10.0, folder, rt)
+        print("dds floor (one ROS 2 hop, ping-pong)...", file=sys.stderr, flush=True)
+        from dds_floor import floor  # bench/ is on sys.path when run as a script
+
+        results["dds_floor"] = floor(max(500, 5 * args.samples), _ros_env("dds_floor", folder))
         scenarios = [
             ("quiet", 0.0, rt),
             ("flood", args.flood_rate, rt),
