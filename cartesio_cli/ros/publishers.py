@@ -4,9 +4,7 @@ Rates are in ticks of the control loop: ``solution`` at ``publish_rate`` (defaul
 ``/tf``, ``state`` and the per-task topics at their own lower rates, ``heartbeat`` (timing
 statistics) a few times a second. ``/tf_static`` is published once, latched (transient
 local), so late subscribers get it. A thread that sleeps on the snapshot queue costs less
-than rclpy timers, and keeps message building out of both the loop and the executor. Served
-from a control process, the solution — the topic a reference's latency is measured on — is
-published by the client's reader thread as each snapshot arrives instead.
+than rclpy timers, and keeps message building out of both the loop and the executor.
 """
 
 from __future__ import annotations
@@ -14,7 +12,6 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -92,22 +89,9 @@ class _Every:
 
 
 class SnapshotPublisher:
-    """Publishes every output topic from the runner's snapshots (one thread).
+    """Publishes every output topic from the runner's snapshots (one thread)."""
 
-    With ``on_arrival`` (a runner's ``add_sink``, whose sinks run on a thread that is not
-    the control loop's: a control process client's reader) the solution is published by that
-    thread as each snapshot arrives, one thread hand-off less on the path of every reference;
-    the other topics stay on the publishing thread.
-    """
-
-    def __init__(
-        self,
-        node: Any,
-        bridge: LoopBridge,
-        rates: Rates,
-        tree: TfTree,
-        on_arrival: Callable[[Callable[[Snapshot], None]], None] | None = None,
-    ) -> None:
+    def __init__(self, node: Any, bridge: LoopBridge, rates: Rates, tree: TfTree) -> None:
         self.node = node
         self.bridge = bridge
         self.rates = rates
@@ -126,7 +110,6 @@ class SnapshotPublisher:
         self.skipped = 0  # snapshots with only their solution published (a newer one waited)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._on_arrival = on_arrival
         self._solution_msg = JointState()
         self._solution_msg.name = list(self.layout.names)
 
@@ -166,8 +149,6 @@ class SnapshotPublisher:
         self.description.publish(
             String(data=viewer_urdf(self.bridge.runner.loop.robot.config.urdf))
         )
-        if self._on_arrival is not None:
-            self._on_arrival(self._publish_arrived)
         self._thread = threading.Thread(target=self._run, name="ros-publisher", daemon=True)
         self._thread.start()
 
@@ -196,9 +177,8 @@ class SnapshotPublisher:
             # newest snapshot only; further behind, fresh beats complete (the bag has all).
             self.skipped += len(waiting) - 1
             try:
-                if self._on_arrival is None:
-                    for older in waiting[-CATCH_UP:-1]:
-                        self._publish_solution(older, stamp_now())
+                for older in waiting[-CATCH_UP:-1]:
+                    self._publish_solution(older, stamp_now())
                 self.publish(waiting[-1])
             except Exception as exc:  # never let one bad message end the output thread
                 if self._stop.is_set():
@@ -210,8 +190,7 @@ class SnapshotPublisher:
         """Publish what is due at this snapshot's tick."""
         tick = snapshot.tick
         stamp = stamp_now()
-        if self._on_arrival is None:
-            self._publish_solution(snapshot, stamp)
+        self._publish_solution(snapshot, stamp)
         if self._tf_every.due(tick):
             self.tf.publish(self.tree.moving_message(snapshot.q, stamp))
         if self._state_every.due(tick) and self.state.get_subscription_count() > 0:
@@ -225,14 +204,6 @@ class SnapshotPublisher:
             self._next_heartbeat = now + self._heartbeat_period
             self.heartbeat.publish(self._heartbeat(snapshot, stamp))
             self._drain_errors()
-
-    def _publish_arrived(self, snapshot: Snapshot) -> None:
-        if self._stop.is_set():
-            return
-        try:
-            self._publish_solution(snapshot, stamp_now())
-        except Exception as exc:  # never into the reader: it would take the client down
-            self.node.get_logger().error(f"publishing failed: {type(exc).__name__}: {exc}")
 
     def _publish_solution(self, snapshot: Snapshot, stamp: Any) -> None:
         if self._solution_every.due(snapshot.tick):

@@ -174,11 +174,7 @@ class CartesianServer:
             tasks=config.task_rate,
             heartbeat=config.heartbeat_rate,
         )
-        # A control process's client runs its sinks on its reader thread: the solution is
-        # published there; a threaded runner's sinks run on the loop thread, never ROS.
-        on_arrival = None if self.owns_loop else self.runner.add_sink
-        tree = TfTree(self.robot)
-        self.publisher = SnapshotPublisher(node, self.bridge, rates, tree, on_arrival)
+        self.publisher = SnapshotPublisher(node, self.bridge, rates, TfTree(self.robot))
         self.publisher.start()
         self.ros.start()
 
