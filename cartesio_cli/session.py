@@ -13,7 +13,7 @@ from typing import Any, Protocol, TypeVar
 
 from cartesio_cli.backends.base import Backend, SimulatedBackend, simulation_of
 from cartesio_cli.backends.kinematic import KinematicBackend
-from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.controllers.registry import controller_class
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.feedback.base import build_modules
 from cartesio_cli.interface.base import CartesianInterface
@@ -64,20 +64,22 @@ class Session:
         rate: float = 1000.0,
         backend: str = "kinematic",
         feedback: bool = False,
+        controller: str = "ik",
     ) -> Session:
-        """Load the stack and the robot, build the controller and the chosen backend."""
+        """Load the stack and the robot, build the controller (``controller``: a registered
+        name, :mod:`cartesio_cli.controllers`) and the chosen backend."""
         if not (isinstance(rate, int | float) and math.isfinite(rate) and 0 < rate <= 1e6):
             raise CartesioError(f"the control rate must be a number in (0, 1e6] Hz, got {rate!r}")
         problem = stack if isinstance(stack, Problem) else load_problem(stack)
         model = RobotModel((robot or RobotSource()).config(problem))
         dt = 1.0 / rate
-        controller = IkController(model, problem, dt)
-        schedule = TargetSchedule(controller, problem.targets) if problem.targets else None
+        ci: CartesianInterface = controller_class(controller)(model, problem, dt)
+        schedule = TargetSchedule(ci, problem.targets) if problem.targets else None
         robot_backend = make_backend(backend, model, feedback, problem.scene)
-        loop = ControlLoop(model, controller, robot_backend, dt, schedule, feedback=feedback)
-        loop.modules = build_modules(problem.feedback, controller, problem.source)
+        loop = ControlLoop(model, ci, robot_backend, dt, schedule, feedback=feedback)
+        loop.modules = build_modules(problem.feedback, ci, problem.source)
         session = cls(problem, model, robot_backend, loop)
-        controller.driver = session.step  # offline: waiting advances control time
+        ci.driver = session.step  # offline: waiting advances control time
         return session
 
     @property

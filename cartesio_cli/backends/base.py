@@ -39,8 +39,11 @@ class Backend(Protocol):
         """The latest state."""
         ...
 
-    def write(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
-        """Joint position and velocity references (Pinocchio's q and v layout)."""
+    def write(self, q_ref: np.ndarray, v_ref: np.ndarray, torque: np.ndarray | None = None) -> None:
+        """Joint position and velocity references (Pinocchio's q and v layout), and the
+        joint torques of a controller that computes them (size nv; ``None`` from a
+        velocity-level controller). A backend with torque control applies the torque; one
+        without follows the references."""
         ...
 
     def step(self, dt: float) -> None:

@@ -24,8 +24,9 @@ class KinematicBackend:
         """The last commanded state."""
         return RobotState(self.time, self.q, self.v)
 
-    def write(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
-        """Store the references; they become the state at the next :meth:`step`."""
+    def write(self, q_ref: np.ndarray, v_ref: np.ndarray, torque: np.ndarray | None = None) -> None:
+        """Store the references; they become the state at the next :meth:`step` (a torque is
+        not used: the controller's next velocity is already integrated into ``q_ref``)."""
         self._q_ref = q_ref
         self._v_ref = v_ref
 

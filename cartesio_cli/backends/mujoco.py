@@ -31,6 +31,7 @@ from cartesio_cli.backends.mujoco_home import FREE_JOINT_NAME, home_ctrl, home_s
 from cartesio_cli.backends.mujoco_obstacles import ObstacleSlots
 from cartesio_cli.backends.mujoco_options import MujocoOptions
 from cartesio_cli.backends.mujoco_scene import build_scene
+from cartesio_cli.backends.mujoco_torque import TorqueActuation, joint_actuators
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.collision import Obstacle
 from cartesio_cli.robot.model import RobotModel
@@ -196,6 +197,9 @@ class MujocoBackend:
         self.data = mujoco.MjData(self.model)
         self._joints = _joint_map(robot, self.model)
         self._actuators = _actuator_map(robot, self.model)
+        self._torque = TorqueActuation(
+            self.model, *joint_actuators(robot, self.model), robot.model.effortLimit
+        )
         self._free_q, self._free_v = self._free_joint_addresses()
         self.base_body = self._base_body()
         self.qpos_home = self._home_qpos()
@@ -297,6 +301,7 @@ class MujocoBackend:
 
     def reset(self) -> None:
         """Back to the home posture at rest, servos holding it, time zero."""
+        self._torque.release()
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.qpos_home
         self.data.ctrl[:] = self.ctrl_home
@@ -313,13 +318,24 @@ class MujocoBackend:
         """Measured q, v (Pinocchio layout) and every sensor by name."""
         return RobotState(self.time, self.measured_q(), self.measured_v(), self.sensors())
 
-    def write(self, q_ref: np.ndarray, v_ref: np.ndarray) -> None:
-        """Servo targets from ``q_ref``, wheel speeds from ``v_ref`` (Pinocchio layout)."""
+    def write(self, q_ref: np.ndarray, v_ref: np.ndarray, torque: np.ndarray | None = None) -> None:
+        """Servo targets from ``q_ref``, wheel speeds from ``v_ref`` (Pinocchio layout); with
+        ``torque`` (size nv) the joint actuators are torque motors instead (torque mode, see
+        :mod:`.mujoco_torque`) and the references are not used."""
         if q_ref.shape != (self.robot.nq,) or v_ref.shape != (self.robot.nv,):
             raise ValueError(
                 f"write: expected q_ref ({self.robot.nq},) and v_ref ({self.robot.nv},), "
                 f"got {q_ref.shape} and {v_ref.shape}"
             )
+        if torque is not None:
+            if torque.shape != (self.robot.nv,):
+                raise ValueError(f"write: expected torque ({self.robot.nv},), got {torque.shape}")
+            if not self._torque.engaged:
+                self._torque.engage()
+                self.data.qfrc_applied[self._ff_dofs] = 0.0  # no feed-forward on motors
+            self._torque.command(self.data, torque)
+            return
+        self._torque.release()
         a, ctrl = self._actuators, self.data.ctrl
         ctrl[a.pos_act] = q_ref[a.pos_q]
         if a.cont_act.size:
@@ -354,7 +370,7 @@ class MujocoBackend:
 
     def _apply_feedforward(self) -> None:
         """Ideal gravity (and Coriolis) torque on the selected joints, from the model."""
-        if self._ff_dofs.size:
+        if self._ff_dofs.size and not self._torque.engaged:
             self.data.qfrc_applied[self._ff_dofs] = self.data.qfrc_bias[self._ff_dofs]
 
     def steps_per(self, dt: float) -> int:

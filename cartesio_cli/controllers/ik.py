@@ -86,7 +86,14 @@ class IkController(CartesianInterface):
             if role is Role.BOUND:
                 self.bounds.append(factory.bound(spec))
             elif role is Role.INEQUALITY:
-                self.inequalities.append(spec.task_type.implementation(spec, robot))
+                item = spec.task_type.implementation(spec, robot)
+                if item.dynamics_level and not self._accepts_dynamics_items():
+                    raise spec.error(
+                        f"{spec.type} constrains joint torques: it needs the 'acceleration' "
+                        f"controller (load_controller('acceleration'))",
+                        "type",
+                    )
+                self.inequalities.append(item)
             else:
                 self.equalities.append(factory.task(spec))
         self.regularizers = [factory.task(s) for s in problem.regularization_tasks]
@@ -115,6 +122,10 @@ class IkController(CartesianInterface):
         self.tick = 0
         self._give_scene(robot, problem)
         self._register_tasks(self.tasks)
+
+    def _accepts_dynamics_items(self) -> bool:
+        """Whether this controller's unknown is ``q̈`` (constraints from the dynamics)."""
+        return False
 
     def _scene_users(self) -> list[CollisionAvoidance]:
         """The items that avoid obstacles (collision constraints and tasks)."""

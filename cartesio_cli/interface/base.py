@@ -63,6 +63,8 @@ class CartesianInterface(ABC):
         self.time = 0.0
         self._handles: dict[str, TaskHandle] = {}
         self.last_result = HqpResult(np.zeros(robot.nv))
+        # Joint torques of the last tick, for controllers that compute them (else None).
+        self.last_torque: np.ndarray | None = None
         self.faults = FaultLog()  # the loop gives every controller it runs its own log
         # Plans waypoint trajectories (at once offline; a runner installs a worker thread).
         self.planner: Planner = InlinePlanner()

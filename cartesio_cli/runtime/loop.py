@@ -104,7 +104,9 @@ class ControlLoop:
         state = self.backend.read() if (self.feedback or self.modules) else None
         if self.feedback and state is not None:
             self.q = state.q.copy()
-        self.robot.update(self.q)
+        # The model's velocity: measured in closed loop, else the last command (the
+        # acceleration controller starts each tick from it).
+        self.robot.update(self.q, state.v if self.feedback and state is not None else self.v)
         if state is not None:
             self._update_modules(state)
         if self.schedule is not None:
@@ -131,7 +133,11 @@ class ControlLoop:
         else:
             self.q_cmd = self.robot.integrate(self.q, self.v, self.dt)
             self.q = self.q_cmd
-        self.backend.write(self.q_cmd, self.v)
+        torque = self.controller.last_torque
+        if torque is None:
+            self.backend.write(self.q_cmd, self.v)
+        else:
+            self.backend.write(self.q_cmd, self.v, torque)
         elapsed = _time.perf_counter() - start
         self.last_compute_time = elapsed
         self.backend.step(self.dt)

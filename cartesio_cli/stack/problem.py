@@ -39,6 +39,8 @@ class TaskSpec:
     name: str = ""
     active: bool = True
     lambda_: float = 1.0
+    # The acceleration controller's derivative gain times dt (None: critically damped).
+    lambda2: float | None = None
     weight: Weight = 1.0
     indices: list[int] | None = None
     remove_indices: list[int] | None = None

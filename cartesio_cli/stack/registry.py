@@ -43,6 +43,7 @@ class TaskKind(StrEnum):
     VELOCITY_LIMITS = "VelocityLimits"
     COLLISION_CONSTRAINT = "CollisionConstraint"
     COLLISION_TASK = "CollisionTask"
+    TORQUE_LIMITS = "TorqueLimits"
 
 
 class Role(StrEnum):
@@ -155,6 +156,7 @@ BUILTIN: dict[str, str] = {
     TaskKind.JOINT_LIMITS: "cartesio_cli.tasks.limits:JOINT_LIMITS_TYPE",
     TaskKind.VELOCITY_LIMITS: "cartesio_cli.tasks.limits:VELOCITY_LIMITS_TYPE",
     TaskKind.COLLISION_CONSTRAINT: "cartesio_cli.tasks.collision:CONSTRAINT_TYPE",
+    TaskKind.TORQUE_LIMITS: "cartesio_cli.tasks.dynamics:TORQUE_LIMITS_TYPE",
     TaskKind.COLLISION_TASK: "cartesio_cli.tasks.collision:TASK_TYPE",
 }
 _registered: dict[str, TaskType] = {}

@@ -25,9 +25,11 @@ COMMON_KEYS = {
 #: Keys CartesI/O plugins use that cartesio accepts and ignores (with a warning).
 KNOWN_FOREIGN_KEYS = {
     "is_body_jacobian", "use_local_subspace", "stiffness", "damping", "force_dead_zone",
-    "inertia", "filter_damping", "use_inertia", "lambda2",
+    "inertia", "filter_damping", "use_inertia",
 }  # fmt: skip
-IGNORED_KEYS = ("lambda2", "use_inertia", "lib_name")
+IGNORED_KEYS = ("use_inertia", "lib_name")
+#: Largest ``lambda2`` (its derivative gain is ``lambda2 / dt``: at most 2/dt is stable).
+LAMBDA2_MAX = 2.0
 
 
 def parse_task(
@@ -73,6 +75,11 @@ def parse_task(
     for key in IGNORED_KEYS:
         if key in raw:
             warnings.append(f"{path}:{lines.get(key)}: task '{label}': '{key}' is ignored")
+    if "lambda2" in raw:
+        warnings.append(
+            f"{path}:{lines.get('lambda2')}: task '{label}': 'lambda2' is used by the "
+            "acceleration controller only"
+        )
 
     spec = TaskSpec(label=label, type=kind, file=path, line=line, lines=lines)
     spec.params = record.parse_keys(raw, spec.error)
@@ -99,6 +106,14 @@ def _parse_common(spec: TaskSpec, raw: Mapping[str, Any], rows_are_joints: bool)
                 f"expected a number in [0, {LAMBDA_MAX:g}] (the fraction of the error corrected "
                 f"per control period), got {quote(raw['lambda'])}",
                 "lambda",
+            )
+    if "lambda2" in raw:  # the acceleration controller's derivative gain (CartesI/O's)
+        spec.lambda2 = finite_number(raw["lambda2"], lambda m: spec.error(m, "lambda2"), 0.0)
+        if spec.lambda2 > LAMBDA2_MAX:
+            raise spec.error(
+                f"expected a number in [0, {LAMBDA2_MAX:g}] (the derivative gain times the "
+                f"control period), got {quote(raw['lambda2'])}",
+                "lambda2",
             )
     if "weight" in raw:
         spec.weight = _parse_weight(spec, raw["weight"], rows_are_joints)

@@ -232,6 +232,24 @@ class Task(StackItem, ABC):
         """Make the current state the reference (hold)."""
 
 
+class InequalityConstraint(StackItem):
+    """Rows ``h_l <= G x <= h_u`` shared by every level (at most ``max_rows`` of them).
+
+    ``x`` is the controller's unknown: joint velocities, or joint accelerations for the items
+    with ``dynamics_level`` (which only the acceleration controller takes).
+    """
+
+    kind = "Inequality"
+    role = Role.INEQUALITY
+    max_rows = 0
+    blocking = 0  # rows at their bound at the last fill (the solver is damped while any is)
+    dynamics_level: ClassVar[bool] = False
+
+    def fill(self, G: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, dt: float, tick: int) -> int:
+        """Write this tick's rows at the top of ``G``/``h_l``/``h_u``; return their number."""
+        raise NotImplementedError
+
+
 def floating_base_mask(robot: RobotModel) -> np.ndarray:
     """Boolean mask over velocities: True for the floating-base entries."""
     return np.array([n in FLOATING_BASE_NAMES for n in robot.dof_names], dtype=bool)

@@ -29,10 +29,10 @@ from cartesio_cli.robot.collision import CapsuleModel, CollisionQuery, Obstacle,
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.robot.resources import resolve_uri
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Key, Reference, Role, TaskKind, TaskType
+from cartesio_cli.stack.registry import Key, Reference, TaskKind, TaskType
 from cartesio_cli.stack.scene import SceneObject
 from cartesio_cli.stack.shapes import obstacle_from_dict, rotation_of
-from cartesio_cli.tasks.base import StackItem, Task, builtin_type
+from cartesio_cli.tasks.base import InequalityConstraint, Task, builtin_type
 
 #: Smallest safety distance (m): at 0 the normal between touching shapes is undefined.
 MIN_DISTANCE = 1e-4
@@ -420,19 +420,6 @@ def scene_obstacle(obj: SceneObject) -> Obstacle:
 
 
 # --------------------------------------------------------------------------- the two types
-
-
-class InequalityConstraint(StackItem):
-    """Rows ``h_l <= G v <= h_u`` shared by every level (at most ``max_rows`` of them)."""
-
-    kind = "Inequality"
-    role = Role.INEQUALITY
-    max_rows = 0
-    blocking = 0  # rows at their bound at the last fill (the solver is damped while any is)
-
-    def fill(self, G: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, dt: float, tick: int) -> int:
-        """Write this tick's rows at the top of ``G``/``h_l``/``h_u``; return their number."""
-        raise NotImplementedError
 
 
 class CollisionConstraint(CollisionAvoidance, InequalityConstraint):

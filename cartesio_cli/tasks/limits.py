@@ -110,6 +110,19 @@ class JointLimitsConstraint(BoundConstraint):
         lb[iv] = np.maximum(lb[iv], lower, out=lower)
         ub[iv] = np.minimum(ub[iv], upper, out=upper)
 
+    def apply_braking(self, lb: np.ndarray, ub: np.ndarray) -> None:
+        """Tighten bounds on the next velocity so that every joint can still stop before its
+        (shrunk) limit at the deceleration ``limits_acc``: ``|v| <= √(2 a d)`` towards a limit
+        at distance ``d`` (the acceleration controller's bounds; the velocity IK stops at the
+        limit in one period, which only a velocity-controlled joint can)."""
+        q = self.robot.q[self.q_idx]
+        iv, margin = self.v_idx, self.margin
+        twice_a = 2.0 * self.spec.params["limits_acc"]
+        up = np.sqrt(twice_a * np.maximum(self.q_upper[iv] - margin - q, 0.0))
+        down = np.sqrt(twice_a * np.maximum(q - self.q_lower[iv] - margin, 0.0))
+        ub[iv] = np.minimum(ub[iv], up)
+        lb[iv] = np.maximum(lb[iv], -down)
+
     def _record_held(self, lower: np.ndarray, upper: np.ndarray) -> None:
         """Note the joints at (or past) their shrunk limits: ``lower``/``upper`` are the
         signed distances to them."""
@@ -219,7 +232,13 @@ JOINT_LIMITS_TYPE = _limits_type(
             0.0,
             "joints stop this far short of their limits (rad or m; MoveIt Servo's"
             " joint_limit_margins)",
-        )
+        ),
+        "limits_acc": Key(
+            lambda v, k: rules.positive(v, k, 1e6),
+            1000.0,
+            "the deceleration [rad/s² or m/s²] joints can brake with before their limits"
+            " (acceleration controller; CartesI/O's)",
+        ),
     },
 )
 VELOCITY_LIMITS_TYPE = _limits_type(

@@ -1,0 +1,72 @@
+"""Dynamics-level constraints: rows on the joint accelerations ``q̈`` that come from the
+equations of motion (taken by the ``acceleration`` controller only)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.model import RobotModel
+from cartesio_cli.stack.problem import TaskSpec
+from cartesio_cli.stack.registry import Reference, TaskKind
+from cartesio_cli.tasks.base import InequalityConstraint, builtin_type, floating_base_mask
+
+
+class TorqueLimitsConstraint(InequalityConstraint):
+    r"""Joint torques within the URDF effort limits (CartesI/O's ``TorqueLimits``).
+
+    With the equations of motion of a robot without contacts, ``τ = M(q) q̈ + h(q, v)``
+    (``h``: Coriolis, centrifugal and gravity terms, Pinocchio's ``nonLinearEffects``), each
+    actuated joint ``i`` with an effort limit ``τ̄_i`` adds the row::
+
+        −τ̄_i − h_i  <=  M_i q̈  <=  τ̄_i − h_i
+
+    A joint whose URDF gives no effort limit (0 or infinite) adds no row.
+    """
+
+    kind = TaskKind.TORQUE_LIMITS
+    dynamics_level = True
+
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        super().__init__(spec, robot)
+        if robot.floating_base:
+            raise spec.error(
+                "torque limits on a floating-base robot need its contacts, which the "
+                "acceleration controller does not model yet: use a fixed-base robot"
+            )
+        effort = np.asarray(robot.model.effortLimit, dtype=float)
+        actuated = ~floating_base_mask(robot) if robot.floating_base else np.ones(robot.nv, bool)
+        limited = actuated & np.isfinite(effort) & (effort > 0.0)
+        self.rows = np.flatnonzero(limited)
+        self.effort = effort[self.rows]
+        self.max_rows = int(self.rows.size)
+        if self.max_rows == 0:
+            raise CartesioError(
+                "TorqueLimits: the robot's URDF gives no joint an effort limit",
+                file=spec.file,
+                task=spec.label,
+            )
+
+    def fill(self, G: np.ndarray, h_l: np.ndarray, h_u: np.ndarray, dt: float, tick: int) -> int:
+        robot = self.robot
+        mass = pin.crba(robot.model, robot.data, robot.q)
+        bias = pin.nonLinearEffects(robot.model, robot.data, robot.q, robot.v)
+        n, rows = self.max_rows, self.rows
+        G[:n] = mass[rows]  # Pinocchio 4 returns the whole symmetric matrix
+        np.subtract(-self.effort, bias[rows], out=h_l[:n])
+        np.subtract(self.effort, bias[rows], out=h_u[:n])
+        return n
+
+    def torques_of(self, acceleration: np.ndarray) -> np.ndarray:
+        """The limited joints' torques for ``acceleration`` now (for checks and tests)."""
+        robot = self.robot
+        tau = pin.rnea(robot.model, robot.data, robot.q, robot.v, acceleration)
+        return np.asarray(tau)[self.rows]
+
+
+TORQUE_LIMITS_TYPE = builtin_type(
+    TorqueLimitsConstraint,
+    Reference.NONE,
+    summary="joint torques within the URDF effort limits (acceleration controller)",
+)
