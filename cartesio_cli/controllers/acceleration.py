@@ -22,9 +22,14 @@ integration, the kinematic backend, recordings and replay are those of the veloc
 ``load_controller`` swaps ``ik`` ↔ ``acceleration`` without a jump (the new controller starts
 from the loop's velocity). On MuJoCo the torques drive the joints' motors.
 
-This release covers fixed-base robots without contacts: Cartesian tasks in the world (or the
-fixed root link), Com and Postural tasks. Contact wrenches (``Force``, ``FrictionCone``,
-``DynamicFeasibility``) are the next step; a stack that needs them gets an error naming it.
+An ``Interaction`` task (Cartesian impedance) takes ``Λ⁻¹ (K e + D (v_ref − J v))`` instead
+of the PD term, ``Λ⁻¹ = J M⁻¹ Jᵀ``: the link then yields to an external force ``F`` by
+``F / K`` (:mod:`cartesio_cli.tasks.interaction`).
+
+This release covers fixed-base robots without contacts: Cartesian and Interaction tasks in the
+world (or the fixed root link), Com and Postural tasks. Contact wrenches (``Force``,
+``FrictionCone``, ``DynamicFeasibility``) are the next step; a stack that needs them gets an
+error naming it.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from cartesio_cli.stack.problem import Problem
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.cartesian import CartesianTask
 from cartesio_cli.tasks.com import ComTask
+from cartesio_cli.tasks.interaction import InteractionTask
 from cartesio_cli.tasks.limits import JointLimitsConstraint
 from cartesio_cli.tasks.postural import PosturalTask
 
@@ -79,8 +85,9 @@ class _AccelerationRows:
                 "type",
             )
 
-    def write(self, v: np.ndarray, dt: float) -> None:
-        """This tick's ``b`` into the task's rows (its ``A`` is the velocity IK's)."""
+    def write(self, v: np.ndarray, dt: float, mass: np.ndarray | None) -> None:
+        """This tick's ``b`` into the task's rows (its ``A`` is the velocity IK's); ``mass``
+        is ``M(q)`` (needed by impedance tasks only)."""
         task = self.task
         robot = task.robot
         if self._frame >= 0:
@@ -92,8 +99,14 @@ class _AccelerationRows:
         feedforward = task.v_ff
         b = (feedforward - self.previous_ff) / dt  # a_ref
         self.previous_ff[:] = feedforward
-        b += self.kd * (feedforward - task.J @ v)
-        b += self.kp * task.gains * task.e
+        if isinstance(task, InteractionTask):  # the spring–damper, through Λ⁻¹ = J M⁻¹ Jᵀ
+            assert mass is not None
+            wrench = task.stiffness * task.gains * task.e
+            wrench += task.damping * (feedforward - task.J @ v)
+            b += task.J @ np.linalg.solve(mass, task.J.T @ wrench)
+        else:
+            b += self.kd * (feedforward - task.J @ v)
+            b += self.kp * task.gains * task.e
         b -= self.drift
         task.b[:] = b[task.rows]
 
@@ -122,6 +135,7 @@ class AccelerationController(IkController):
             for tasks in (self.equalities, *self.levels, self.regularizers)
             for task in tasks
         ]
+        self._impedance = any(isinstance(r.task, InteractionTask) for r in self._rows)
         self._zero = np.zeros(robot.nv)
         self._identity, self._ones = np.eye(robot.nv), np.ones(robot.nv)
         self.last_acceleration = np.zeros(robot.nv)
@@ -168,9 +182,10 @@ class AccelerationController(IkController):
             buffer.fill(dt, tick)
         if self._reg_buffer is not None:
             self._reg_buffer.fill(dt, tick)
+        mass = pin.crba(robot.model, robot.data, robot.q) if self._impedance else None
         for rows in self._rows:
             if rows.task.active:
-                rows.write(v, dt)
+                rows.write(v, dt, mass)
         self.compute_bounds()  # bounds on the next velocity v + q̈ dt ...
         self.lb -= v  # ... as bounds on q̈
         self.lb /= dt

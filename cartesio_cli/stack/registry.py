@@ -44,6 +44,7 @@ class TaskKind(StrEnum):
     COLLISION_CONSTRAINT = "CollisionConstraint"
     COLLISION_TASK = "CollisionTask"
     TORQUE_LIMITS = "TorqueLimits"
+    INTERACTION = "Interaction"
 
 
 class Role(StrEnum):
@@ -157,6 +158,7 @@ BUILTIN: dict[str, str] = {
     TaskKind.VELOCITY_LIMITS: "cartesio_cli.tasks.limits:VELOCITY_LIMITS_TYPE",
     TaskKind.COLLISION_CONSTRAINT: "cartesio_cli.tasks.collision:CONSTRAINT_TYPE",
     TaskKind.TORQUE_LIMITS: "cartesio_cli.tasks.dynamics:TORQUE_LIMITS_TYPE",
+    TaskKind.INTERACTION: "cartesio_cli.tasks.interaction:TASK_TYPE",
     TaskKind.COLLISION_TASK: "cartesio_cli.tasks.collision:TASK_TYPE",
 }
 _registered: dict[str, TaskType] = {}

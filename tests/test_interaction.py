@@ -1,0 +1,99 @@
+"""Cartesian impedance (``Interaction``, issue #18): a spring and a damper on a link, measured
+in MuJoCo on the torque controller — and a Cartesian task on the velocity IK."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import ROOT, controller, run
+
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.session import Session
+from cartesio_cli.stack import problem_from_dict
+
+PULL = 0.05  # m: how far the external force pulls the hand off its reference
+
+
+def _stack(stiffness: float) -> dict[str, Any]:
+    damping = 2.0 * np.sqrt(stiffness * 3.0)  # about critical for the hand's ~3 kg
+    return {
+        "robot": str(ROOT / "robots" / "panda.yaml"),
+        "stack": [["Hand"], ["Postural"]],
+        "constraints": ["JointLimits", "VelocityLimits", "TorqueLimits"],
+        "Hand": {
+            "type": "Interaction",
+            "distal_link": "panda_hand_tcp",
+            "stiffness": [stiffness] * 3 + [30.0] * 3,
+            "damping": [damping] * 3 + [3.0] * 3,
+        },
+        "Postural": {"type": "Postural", "lambda": 1e-5},
+        "JointLimits": {"type": "JointLimits"},
+        "VelocityLimits": {"type": "VelocityLimits"},
+        "TorqueLimits": {"type": "TorqueLimits"},
+    }
+
+
+@pytest.mark.parametrize("stiffness", [300.0, 800.0])
+def test_the_hand_yields_to_a_force_with_the_commanded_stiffness_and_comes_back(
+    stiffness: float,
+) -> None:
+    """MuJoCo, torque motors, closed loop: a force of ``K · 5 cm`` pushes the tool frame down;
+    at rest it has moved by ``F / K`` (force over displacement within 10 % of ``K``), and
+    back on its reference when the force is gone."""
+    problem = problem_from_dict(_stack(stiffness), ROOT / "stacks" / "test.yaml")
+    session = Session.build(problem, backend="mujoco", feedback=True, controller="acceleration")
+    loop, sim = session.loop, session.backend
+    model, data = sim.model, sim.data
+    hand = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "panda_hand")
+    robot = loop.robot
+
+    def tool() -> np.ndarray:
+        robot.update(sim.measured_q())
+        return robot.frame_pose("panda_hand_tcp").translation.copy()
+
+    for _ in range(500):
+        loop.tick()
+    rest = tool()
+    force = np.array([0.0, 0.0, -stiffness * PULL])
+    for _ in range(3000):
+        data.qfrc_applied[:] = 0.0
+        mujoco.mj_applyFT(model, data, force, np.zeros(3), tool(), hand, data.qfrc_applied)
+        loop.tick()
+    moved = tool() - rest
+    assert abs(moved[2] + PULL) < 0.1 * PULL, moved
+    assert force[2] / moved[2] == pytest.approx(stiffness, rel=0.1)
+    assert np.linalg.norm(moved[:2]) < 0.1 * PULL  # it yields along the force only
+    data.qfrc_applied[:] = 0.0
+    for _ in range(3000):
+        loop.tick()
+    assert np.linalg.norm(tool() - rest) < 2e-3
+    assert loop.stats.statuses == {"ok": 6500}
+    assert loop.stats.position_violations == loop.stats.velocity_violations == 0
+
+
+def test_on_the_velocity_ik_it_is_a_cartesian_task() -> None:
+    stack = _stack(300.0)
+    stack["constraints"] = ["JointLimits", "VelocityLimits"]
+    stack["Hand"]["lambda"] = 0.1
+    ctl = controller("panda", stack)
+    task: Any = ctl.task("Hand")
+    goal = pin.SE3(task.reference.rotation, task.reference.translation + [0.05, 0.0, -0.05])
+    task.reference = goal
+    run(ctl, 300)
+    assert np.linalg.norm(task.e) < 1e-6
+
+
+def test_stiffness_and_damping_are_checked_per_axis() -> None:
+    stack = _stack(300.0)
+    stack["Hand"]["stiffness"] = 200.0  # one number: every axis
+    problem = problem_from_dict(stack)
+    assert problem.levels[0].tasks[0].params["stiffness"] == [200.0] * 6
+    for bad in ([1.0, 2.0], [-1.0] * 6, [float("nan")] * 6, 1e9):
+        stack["Hand"]["stiffness"] = bad
+        with pytest.raises(CartesioError) as caught:
+            problem_from_dict(stack)
+        assert caught.value.key == "stiffness" and caught.value.task == "Hand"
