@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import ROOT, controller, run
+from conftest import ROOT, controller, robot, run
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.session import Session
@@ -97,3 +97,43 @@ def test_stiffness_and_damping_are_checked_per_axis() -> None:
         with pytest.raises(CartesioError) as caught:
             problem_from_dict(stack)
         assert caught.value.key == "stiffness" and caught.value.task == "Hand"
+
+
+def test_pressing_a_table_the_contact_force_is_the_springs() -> None:
+    """The hand on a fixed table (MuJoCo, torque motors): at rest the table pushes back with
+    exactly the spring's force ``K (x − x_ref)``, so a reference ``10 N / K`` into the
+    surface presses with 10 N (10 ± 1 N measured from MuJoCo's contact forces)."""
+    stiffness = 500.0
+    stack = _stack(stiffness)
+    stack["Hand"]["damping"] = [80.0] * 3 + [3.0] * 3
+    model = robot("panda")
+    model.update(model.q_home)
+    x, y, z = model.frame_pose("panda_hand_tcp").translation
+    top = z - 0.03  # the table's surface, 3 cm under the tool frame
+    stack["scene"] = [
+        {"name": "table", "type": "box", "size": [0.3, 0.3, 0.1], "fixed": True,
+         "pose": [float(x), float(y), float(top - 0.05)]},
+    ]  # fmt: skip
+    problem = problem_from_dict(stack, ROOT / "stacks" / "test.yaml")
+    session = Session.build(problem, backend="mujoco", feedback=True, controller="acceleration")
+    loop, sim = session.loop, session.backend
+    hand = loop.controller.get_task("Hand")
+    reference, _ = hand.get_pose_reference()
+
+    def press(height: float) -> tuple[float, float]:
+        """Reference at ``height``; after 3 s: the table's push up, the tool frame's z."""
+        goal = pin.SE3(reference.rotation, np.array([x, y, height]))
+        hand.set_pose_reference(goal)
+        for _ in range(3000):
+            loop.tick()
+        up = sum(-f[2] for (a, b), f in sim.contact_forces().items() if b == "table")
+        loop.robot.update(sim.measured_q())
+        return float(up), float(loop.robot.frame_pose("panda_hand_tcp").translation[2])
+
+    touch_force, touching = press(top - 0.005)  # the fingers on the table: where is the tool?
+    assert touch_force == pytest.approx(stiffness * (touching - (top - 0.005)), rel=0.02)
+    target = touching - 10.0 / stiffness
+    force, height = press(target)
+    assert force == pytest.approx(10.0, abs=1.0)
+    assert force == pytest.approx(stiffness * (height - target), rel=0.01)
+    assert loop.stats.statuses == {"ok": 6000}
