@@ -64,16 +64,18 @@ class Session:
         rate: float = 1000.0,
         backend: str = "kinematic",
         feedback: bool = False,
-        controller: str = "ik",
+        controller: str | None = None,
     ) -> Session:
         """Load the stack and the robot, build the controller (``controller``: a registered
-        name, :mod:`cartesio_cli.controllers`) and the chosen backend."""
+        name, :mod:`cartesio_cli.controllers`; default: the stack's ``controller:`` key, or
+        ``ik``) and the chosen backend."""
         if not (isinstance(rate, int | float) and math.isfinite(rate) and 0 < rate <= 1e6):
             raise CartesioError(f"the control rate must be a number in (0, 1e6] Hz, got {rate!r}")
         problem = stack if isinstance(stack, Problem) else load_problem(stack)
         model = RobotModel((robot or RobotSource()).config(problem))
         dt = 1.0 / rate
-        ci: CartesianInterface = controller_class(controller)(model, problem, dt)
+        name = controller or problem.controller or "ik"
+        ci: CartesianInterface = controller_class(name)(model, problem, dt)
         schedule = TargetSchedule(ci, problem.targets) if problem.targets else None
         robot_backend = make_backend(backend, model, feedback, problem.scene)
         loop = ControlLoop(model, ci, robot_backend, dt, schedule, feedback=feedback)

@@ -154,8 +154,9 @@ def test_hot_swaps_between_ik_and_acceleration_move_no_joint_by_more_than_1_mrad
 
 
 def test_what_the_acceleration_controller_cannot_do_yet_is_refused_by_name() -> None:
-    with pytest.raises(CartesioError, match="floating-base"):
-        AccelerationController(robot("g1"), problem_from_dict(_stack(robot=None)), DT)
+    pelvis = {"stack": [["Pelvis"]], "Pelvis": {"type": "Cartesian", "distal_link": "pelvis"}}
+    with pytest.raises(CartesioError, match="floating-base robot .* needs its contacts"):
+        AccelerationController(robot("g1"), problem_from_dict(pelvis), DT)
     relative = {"type": "Cartesian", "distal_link": "panda_hand_tcp", "base_link": "panda_link3"}
     with pytest.raises(CartesioError, match="world") as caught:
         AccelerationController(robot("panda"), problem_from_dict(_stack(Hand=relative)), DT)
@@ -164,7 +165,7 @@ def test_what_the_acceleration_controller_cannot_do_yet_is_refused_by_name() -> 
     with pytest.raises(CartesioError, match="Gaze task is not available"):
         AccelerationController(robot("panda"), problem_from_dict(_stack(Hand=gaze)), DT)
     torque = _stack(constraints=["TorqueLimits"], TorqueLimits={"type": "TorqueLimits"})
-    with pytest.raises(CartesioError, match="needs the 'acceleration' controller"):
+    with pytest.raises(CartesioError, match="it needs the 'acceleration' controller"):
         IkController(robot("panda"), problem_from_dict(torque), DT)
     with pytest.raises(CartesioError, match="lambda2"):
         problem_from_dict(_stack(Hand={**relative, "base_link": "world", "lambda2": 5.0}))

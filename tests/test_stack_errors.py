@@ -91,12 +91,12 @@ def test_error_lines_point_at_the_key(tmp_path: Path) -> None:
 
 
 def test_foreign_keys_and_solver_options_warn_instead_of_failing(tmp_path: Path) -> None:
-    text = GOOD.replace("lambda: 0.1", "lambda: 0.1\n  lambda2: 0.2") + (
+    text = GOOD.replace("lambda: 0.1", "lambda: 0.1\n  use_inertia: true") + (
         "solver_options:\n  back_end: qpoases\n  front_end: nhqp\n  regularization: 1e-5\n"
     )
     problem = load_problem(_write(tmp_path, text))
     joined = "\n".join(problem.warnings)
-    assert "lambda2" in joined and "qpoases" in joined and "nhqp" in joined
+    assert "use_inertia" in joined and "qpoases" in joined and "nhqp" in joined
     assert problem.solver_options.regularization == 1e-5
     assert problem.solver_options.back_end == "piqp"
 

@@ -35,18 +35,22 @@ error naming it.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli.controllers.contact_model import check_no_contacts, contact_model
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
-from cartesio_cli.solver.hqp import HqpResult, LevelProblem
+from cartesio_cli.solver.hqp import HierarchicalQp, HqpResult, LevelProblem
 from cartesio_cli.stack.problem import Problem
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.cartesian import CartesianTask
 from cartesio_cli.tasks.com import ComTask
+from cartesio_cli.tasks.contacts import ForceTask
+from cartesio_cli.tasks.dynamics import TorqueLimitsConstraint
 from cartesio_cli.tasks.interaction import InteractionTask
 from cartesio_cli.tasks.limits import JointLimitsConstraint
 from cartesio_cli.tasks.postural import PosturalTask
@@ -116,29 +120,43 @@ class AccelerationController(IkController):
 
     The joint velocity is the robot model's (``robot.v``, set by the control loop each tick:
     measured in closed loop, the last command otherwise), so a controller swapped in at run
-    time continues from the motion of the one before.
+    time continues from the motion of the one before. With a ``DynamicFeasibility``
+    constraint the unknown also holds the contact wrenches (:mod:`.contact_model`).
     """
 
     name = "acceleration"
 
     def __init__(self, robot: RobotModel, problem: Problem, dt: float = 0.001) -> None:
-        if robot.floating_base:
-            raise CartesioError(
-                "the acceleration controller needs contact forces for a floating-base robot, "
-                "which it does not model yet: use a fixed-base robot (the ik controller "
-                "serves floating-base robots)",
-                file=problem.source,
-            )
         super().__init__(robot, problem, dt)
+        stacked = [*self.equalities, *(t for level in self.levels for t in level)]
+        tasks = [*stacked, *self.regularizers]
+        try:
+            if robot.floating_base:
+                check_no_contacts(robot, self.inequalities)
+            self.contacts = contact_model(robot, self.inequalities, tasks)
+        except CartesioError as exc:
+            raise exc.located(file=problem.source) from None
+        # Velocity-level rows (collision avoidance) act on the next velocity v + q̈ dt; the
+        # dynamics' rows are written here, from the model.
+        self._velocity_rows = [i for i in self.inequalities if not i.dynamics_level]
+        self._torque_limits = next(
+            (i for i in self.inequalities if isinstance(i, TorqueLimitsConstraint)), None
+        )
         self._rows = [
-            _AccelerationRows(task, robot, dt)
-            for tasks in (self.equalities, *self.levels, self.regularizers)
-            for task in tasks
+            _AccelerationRows(t, robot, dt) for t in tasks if not isinstance(t, ForceTask)
         ]
         self._impedance = any(isinstance(r.task, InteractionTask) for r in self._rows)
+        self.size = robot.nv if self.contacts is None else self.contacts.size
+        if self.contacts is not None:  # the unknowns: q̈ and the wrenches
+            options = problem.solver_options
+            self.solver = HierarchicalQp(
+                self.size, options.back_end, options.regularization, options.tolerance
+            )
         self._zero = np.zeros(robot.nv)
-        self._identity, self._ones = np.eye(robot.nv), np.ones(robot.nv)
+        self._identity = np.eye(self.size)[: robot.nv]
+        self._ones = np.ones(robot.nv)
         self.last_acceleration = np.zeros(robot.nv)
+        self.last_wrenches = np.zeros((0, 6))
         self.last_torque = np.asarray(
             pin.rnea(robot.model, robot.data, robot.q, robot.v, self._zero)
         )
@@ -154,64 +172,116 @@ class AccelerationController(IkController):
             if bound.active and isinstance(bound, JointLimitsConstraint):
                 bound.apply_braking(self.lb, self.ub)
 
-    def _brake(
-        self,
-        v: np.ndarray,
-        G: np.ndarray | None,
-        h_l: np.ndarray | None,
-        h_u: np.ndarray | None,
-    ) -> np.ndarray:
-        """No solution (the bounds ask for more than the torques allow): decelerate towards
-        rest in about :data:`BRAKING_TIME`, within the inequality rows (the torque limits)
-        alone — never a jump, never a torque beyond its limit."""
-        braking = LevelProblem(self._identity, -v / BRAKING_TIME, self._ones)
-        free = np.full(self.robot.nv, np.inf)
-        result = self.solver.solve([braking], -free, free, G, h_l, h_u)
-        return result.x if result.ok else -v / BRAKING_TIME
-
     def solve(self) -> HqpResult:
-        """Joint accelerations for the current references and state; the next velocity."""
-        robot, dt = self.robot, self.dt
+        """Joint accelerations (and contact wrenches) for the current references and state;
+        the next velocity."""
+        robot, dt, nv = self.robot, self.dt, self.robot.nv
         v = robot.v.copy()
         self.tick += 1
-        tick = self.tick
         # The drifts J̇v: joint accelerations at q̈ = 0 (placements are those of q already).
         pin.forwardKinematics(robot.model, robot.data, robot.q, v, self._zero)
         pin.centerOfMass(robot.model, robot.data, robot.q, v, self._zero)
         for buffer in self._buffers:
-            buffer.fill(dt, tick)
+            buffer.fill(dt, self.tick)
         if self._reg_buffer is not None:
-            self._reg_buffer.fill(dt, tick)
-        mass = pin.crba(robot.model, robot.data, robot.q) if self._impedance else None
+            self._reg_buffer.fill(dt, self.tick)
+        dynamics = self.contacts is not None or self._torque_limits is not None
+        mass = pin.crba(robot.model, robot.data, robot.q) if dynamics or self._impedance else None
+        bias = pin.nonLinearEffects(robot.model, robot.data, robot.q, v) if dynamics else None
         for rows in self._rows:
             if rows.task.active:
                 rows.write(v, dt, mass)
-        self.compute_bounds()  # bounds on the next velocity v + q̈ dt ...
-        self.lb -= v  # ... as bounds on q̈
-        self.lb /= dt
-        self.ub -= v
-        self.ub /= dt
-        G = h_l = h_u = None
-        if self.inequalities and self.compute_inequalities():
-            used = self.inequality_rows
-            G, h_l, h_u = self.G[:used], self.h_l[:used], self.h_u[:used]
+        self.compute_bounds()  # bounds on the next velocity v + q̈ dt, as bounds on q̈:
+        lb, ub = np.empty(self.size), np.empty(self.size)
+        np.divide(self.lb - v, dt, out=lb[:nv])
+        np.divide(self.ub - v, dt, out=ub[:nv])
+        levels = [self._widen(b) for b in self._buffers]
+        regularizer = None if self._reg_buffer is None else self._widen(self._reg_buffer)
+        G, h_l, h_u = self._velocity_inequalities(v)
+        if self.contacts is not None:
+            assert mass is not None and bias is not None
+            contacts = self.contacts
+            contacts.update()
+            contacts.bounds(lb, ub)
+            A, b = contacts.dynamics(mass, bias)
+            first = LevelProblem(A, b, np.ones(len(b)))
+            if self.equalities:  # one leading level of equalities: the dynamics and those
+                top = levels.pop(0)
+                first = LevelProblem(
+                    np.vstack([A, top.A]), np.concatenate([b, top.b]), np.r_[first.w, top.w]
+                )
+            levels.insert(0, first)
+            C, c_l, c_u = contacts.inequalities(mass, bias)
+            G, h_l, h_u = np.vstack([G, C]), np.r_[h_l, c_l], np.r_[h_u, c_u]
+        elif self._torque_limits is not None:
+            limits = self._torque_limits
+            T = np.zeros((limits.max_rows, self.size))
+            low, high = np.empty(limits.max_rows), np.empty(limits.max_rows)
+            limits.fill(T, low, high, dt, self.tick)
+            G, h_l, h_u = np.vstack([G, T]), np.r_[h_l, low], np.r_[h_u, high]
+        hard = self.contacts is not None or bool(self.equalities)
         result = self.solver.solve(
-            [b.problem for b in self._buffers],
-            self.lb,
-            self.ub,
-            G,
-            h_l,
-            h_u,
-            regularizer=None if self._reg_buffer is None else self._reg_buffer.problem,
-            hard_first_level=bool(self.equalities),
+            levels, lb, ub, G, h_l, h_u, regularizer=regularizer, hard_first_level=hard
         )
-        acceleration = result.x
+        x = result.x
         if result.status in ("failed", "infeasible"):
-            acceleration = self._brake(v, G, h_l, h_u)
+            x = self._brake(v, levels[0] if self.contacts is not None else None, G, h_l, h_u)
+        acceleration = x[:nv]
         self.last_acceleration = acceleration
-        self.last_torque = np.asarray(pin.rnea(robot.model, robot.data, robot.q, v, acceleration))
-        result = HqpResult(
-            v + acceleration * dt, result.status, result.message, result.level_status
-        )
-        self.last_result = result
-        return result
+        if self.contacts is not None:
+            self.last_torque = self.contacts.joint_torques(x, v)
+            self.last_wrenches = self.contacts.wrenches(x).copy()
+        else:
+            self.last_torque = np.asarray(pin.rnea(robot.model, robot.data, robot.q, v, x))
+        velocity = v + acceleration * dt
+        self.last_result = HqpResult(velocity, result.status, result.message, result.level_status)
+        return self.last_result
+
+    def _widen(self, buffer: Any) -> LevelProblem:
+        """A level over the whole unknown: its joint rows, and its ``Force`` tasks' rows on
+        their wrenches."""
+        problem = buffer.problem
+        if self.contacts is None:
+            return problem
+        A = np.zeros((len(problem.b), self.size))
+        A[:, : self.robot.nv] = problem.A
+        b = problem.b.copy()
+        for task, rows in zip(buffer.tasks, buffer.slices, strict=True):
+            if isinstance(task, ForceTask):
+                self.contacts.force_rows(task, A[rows], b[rows])
+        return LevelProblem(A, b, problem.w)
+
+    def _velocity_inequalities(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The velocity-level rows ``h_l <= G v⁺ <= h_u`` (collision avoidance) on the next
+        velocity ``v⁺ = v + q̈ dt``: ``h_l − G v <= (G dt) q̈ <= h_u − G v``."""
+        used = 0
+        for item in self._velocity_rows:
+            if item.active:
+                used += item.fill(
+                    self.G[used:], self.h_l[used:], self.h_u[used:], self.dt, self.tick
+                )
+        G = np.zeros((used, self.size))
+        G[:, : self.robot.nv] = self.G[:used] * self.dt
+        gv = self.G[:used] @ v
+        return G, self.h_l[:used] - gv, self.h_u[:used] - gv
+
+    def _brake(
+        self,
+        v: np.ndarray,
+        dynamics: LevelProblem | None,
+        G: np.ndarray,
+        h_l: np.ndarray,
+        h_u: np.ndarray,
+    ) -> np.ndarray:
+        """No solution (the bounds ask for more than the torques allow): decelerate towards
+        rest in about :data:`BRAKING_TIME`, within the inequality rows (the torque limits,
+        the cones) and the equations of motion alone — never a jump."""
+        braking = LevelProblem(self._identity, -v / BRAKING_TIME, self._ones)
+        free = np.full(self.size, np.inf)
+        levels = [braking] if dynamics is None else [dynamics, braking]
+        result = self.solver.solve(levels, -free, free, G, h_l, h_u, hard_first_level=True)
+        if result.ok:
+            return result.x
+        fallback = np.zeros(self.size)
+        fallback[: self.robot.nv] = -v / BRAKING_TIME
+        return fallback

@@ -67,6 +67,14 @@ class IkController(CartesianInterface):
     def __init__(self, robot: RobotModel, problem: Problem, dt: float = 0.001) -> None:
         super().__init__(robot, problem, dt)
         specs: dict[str, TaskSpec] = {t.label: t for t in problem.all_tasks()}
+        for spec in specs.values():
+            dynamics = getattr(spec.task_type.implementation, "dynamics_level", False)
+            if dynamics and not self._accepts_dynamics_items():
+                raise spec.error(
+                    f"{spec.type} belongs to the dynamics (joint torques, contact wrenches): "
+                    f"it needs the 'acceleration' controller (load_controller('acceleration'))",
+                    "type",
+                )
         factory = TaskFactory(robot, specs)
         for level in problem.levels:
             for spec in level.tasks:
@@ -86,14 +94,7 @@ class IkController(CartesianInterface):
             if role is Role.BOUND:
                 self.bounds.append(factory.bound(spec))
             elif role is Role.INEQUALITY:
-                item = spec.task_type.implementation(spec, robot)
-                if item.dynamics_level and not self._accepts_dynamics_items():
-                    raise spec.error(
-                        f"{spec.type} constrains joint torques: it needs the 'acceleration' "
-                        f"controller (load_controller('acceleration'))",
-                        "type",
-                    )
-                self.inequalities.append(item)
+                self.inequalities.append(spec.task_type.implementation(spec, robot))
             else:
                 self.equalities.append(factory.task(spec))
         self.regularizers = [factory.task(s) for s in problem.regularization_tasks]

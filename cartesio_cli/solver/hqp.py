@@ -210,7 +210,10 @@ class HierarchicalQp:
             x, moved = x_new, True
             if i == 0 and hard_first_level:
                 residual = float(np.abs(level.A @ x - level.b)[level.w > 0].max(initial=0.0))
-                if residual > self.equality_tolerance:
+                # Relative to the rows' scale: equations of motion in newtons hold to 1e-6 N
+                # only up to the solver's precision on forces of hundreds of newtons.
+                scale = max(1.0, float(np.abs(level.b).max(initial=0.0)))
+                if residual > self.equality_tolerance * scale:
                     return HqpResult(
                         np.zeros(nv),
                         "infeasible",

@@ -19,7 +19,7 @@ from cartesio_cli.yamlfile import load_yaml
 
 TOP_LEVEL_KEYS = {
     "stack", "constraints", "regularization", "solver_options", "robot", "targets", "scene",
-    "feedback",
+    "feedback", "controller",
 }  # fmt: skip
 SUPPORTED_BACK_ENDS = ("piqp", "daqp")
 #: Largest stack file (bytes): shipped stacks are ~5 kB.
@@ -121,6 +121,17 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
     scene = data.get("scene", []) or []
     if not isinstance(scene, list) or not all(isinstance(o, dict) for o in scene):
         raise fail("expected a list of objects (mappings with name, type, size, ...)", "scene")
+    controller = data.get("controller")
+    if controller is not None:
+        from cartesio_cli.controllers.registry import available_controllers
+
+        names = available_controllers()
+        if not isinstance(controller, str) or controller not in names:
+            raise fail(
+                f"unknown controller {quote(controller)} (available: {', '.join(names)})",
+                "controller",
+                suggestions=close_matches(str(controller), names),
+            )
     feedback = data.get("feedback", []) or []
     if not isinstance(feedback, list) or not all(isinstance(m, dict) for m in feedback):
         raise fail("expected a list of modules (mappings with a 'type')", "feedback")
@@ -136,6 +147,7 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
         targets={str(k): dict(v) for k, v in targets.items()},
         scene=[dict(o) for o in scene],
         feedback=[dict(m) for m in feedback],
+        controller=controller,
         source=path,
         warnings=warnings,
         subtask_parents=subtask_parents,

@@ -167,6 +167,7 @@ class Problem:
     targets: dict[str, dict[str, Any]] = field(default_factory=dict)
     scene: list[dict[str, Any]] = field(default_factory=list)
     feedback: list[dict[str, Any]] = field(default_factory=list)
+    controller: str | None = None  # the controller the stack is written for (None: ik)
     source: Path | None = None
     warnings: list[str] = field(default_factory=list)
     # Tasks defined in the file and used only as a Subtask's parent (not listed in a level):

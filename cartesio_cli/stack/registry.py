@@ -45,6 +45,11 @@ class TaskKind(StrEnum):
     COLLISION_TASK = "CollisionTask"
     TORQUE_LIMITS = "TorqueLimits"
     INTERACTION = "Interaction"
+    FORCE = "Force"
+    DYNAMIC_FEASIBILITY = "DynamicFeasibility"
+    FRICTION_CONE = "FrictionCone"
+    COP = "CoP"
+    FORCE_LIMITS = "ForceLimits"
 
 
 class Role(StrEnum):
@@ -159,6 +164,11 @@ BUILTIN: dict[str, str] = {
     TaskKind.COLLISION_CONSTRAINT: "cartesio_cli.tasks.collision:CONSTRAINT_TYPE",
     TaskKind.TORQUE_LIMITS: "cartesio_cli.tasks.dynamics:TORQUE_LIMITS_TYPE",
     TaskKind.INTERACTION: "cartesio_cli.tasks.interaction:TASK_TYPE",
+    TaskKind.FORCE: "cartesio_cli.tasks.contacts:FORCE_TYPE",
+    TaskKind.DYNAMIC_FEASIBILITY: "cartesio_cli.tasks.contacts:DYNAMIC_FEASIBILITY_TYPE",
+    TaskKind.FRICTION_CONE: "cartesio_cli.tasks.contacts:FRICTION_CONE_TYPE",
+    TaskKind.COP: "cartesio_cli.tasks.contacts:COP_TYPE",
+    TaskKind.FORCE_LIMITS: "cartesio_cli.tasks.contacts:FORCE_LIMITS_TYPE",
     TaskKind.COLLISION_TASK: "cartesio_cli.tasks.collision:TASK_TYPE",
 }
 _registered: dict[str, TaskType] = {}

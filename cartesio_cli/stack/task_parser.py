@@ -75,11 +75,6 @@ def parse_task(
     for key in IGNORED_KEYS:
         if key in raw:
             warnings.append(f"{path}:{lines.get(key)}: task '{label}': '{key}' is ignored")
-    if "lambda2" in raw:
-        warnings.append(
-            f"{path}:{lines.get('lambda2')}: task '{label}': 'lambda2' is used by the "
-            "acceleration controller only"
-        )
 
     spec = TaskSpec(label=label, type=kind, file=path, line=line, lines=lines)
     spec.params = record.parse_keys(raw, spec.error)

@@ -22,7 +22,9 @@ class TorqueLimitsConstraint(InequalityConstraint):
 
         −τ̄_i − h_i  <=  M_i q̈  <=  τ̄_i − h_i
 
-    A joint whose URDF gives no effort limit (0 or infinite) adds no row.
+    With contacts, ``τ = M q̈ + h − Σ J_kᵀ w_k`` and the rows take the wrenches too
+    (:mod:`cartesio_cli.controllers.contact_model`). A joint whose URDF gives no effort limit
+    (0 or infinite) adds no row; the floating base's six rows have none.
     """
 
     kind = TaskKind.TORQUE_LIMITS
@@ -30,11 +32,6 @@ class TorqueLimitsConstraint(InequalityConstraint):
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
-        if robot.floating_base:
-            raise spec.error(
-                "torque limits on a floating-base robot need its contacts, which the "
-                "acceleration controller does not model yet: use a fixed-base robot"
-            )
         effort = np.asarray(robot.model.effortLimit, dtype=float)
         actuated = ~floating_base_mask(robot) if robot.floating_base else np.ones(robot.nv, bool)
         limited = actuated & np.isfinite(effort) & (effort > 0.0)

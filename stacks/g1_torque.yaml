@@ -1,0 +1,77 @@
+# G1 standing on the torque controller (`controller: acceleration`; at run time
+# `load_controller("acceleration", stack)` swaps it in).
+# CartesI/O acceleration-plugin names: the soles' wrenches are unknowns next to q̈
+# (DynamicFeasibility), each within its friction cone and with its centre of pressure inside
+# the sole (the rectangle of the MuJoCo model's four contact spheres); torques within the URDF
+# efforts.
+#   level 0: the soles held where they are: zero acceleration, damped (no stiff pull against
+#            the floor's compliance)
+#   level 1: the centre of mass over the feet, the pelvis upright
+#   level 2: a posture, and the smallest wrenches that do the job
+robot: ../robots/g1.yaml
+controller: acceleration
+
+stack:
+  - [LeftFoot, RightFoot]
+  - [Com, Waist]
+  - [Postural, LeftForce, RightForce]
+
+constraints: [Dynamics, LeftCone, RightCone, LeftCop, RightCop, TorqueLimits, JointLimits,
+              VelocityLimits]
+
+solver_options:
+  back_end: piqp
+
+LeftFoot: &foot
+  type: Cartesian
+  distal_link: left_sole
+  lambda: 1.0e-6   # K_p = lambda / dt² = 1 /s²
+  lambda2: 0.01    # K_d = lambda2 / dt = 10 /s
+RightFoot: {<<: *foot, distal_link: right_sole}
+
+Com:
+  type: Com
+  lambda: 0.002    # K_p = 2000 /s², critically damped
+
+Waist:
+  type: Cartesian
+  distal_link: pelvis
+  indices: [3, 4, 5]
+  lambda: 0.002
+
+Postural:
+  type: Postural
+  lambda: 0.001
+
+LeftForce: &force
+  type: Force
+  link: left_sole
+  weight: 1.0e-6
+RightForce: {<<: *force, link: right_sole}
+
+Dynamics:
+  type: DynamicFeasibility
+  contacts: [left_sole, right_sole]
+
+LeftCone: &cone
+  type: FrictionCone
+  link: left_sole
+  friction_coeff: 0.8
+  local: true
+RightCone: {<<: *cone, link: right_sole}
+
+LeftCop: &cop
+  type: CoP
+  link: left_sole
+  x_limits: [-0.05, 0.12]
+  y_limits: [-0.025, 0.025]
+RightCop: {<<: *cop, link: right_sole}
+
+TorqueLimits:
+  type: TorqueLimits
+
+JointLimits:
+  type: JointLimits
+
+VelocityLimits:
+  type: VelocityLimits

@@ -1,0 +1,120 @@
+"""The acceleration controller with contacts (issue #18): G1 on its soles' wrenches, in the
+kinematic model and standing in MuJoCo on torque motors (``stacks/g1_torque.yaml``)."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from cartesio_cli.controllers.acceleration import AccelerationController
+from cartesio_cli.controllers.ik import IkController
+from cartesio_cli.errors import CartesioError
+from cartesio_cli.session import Session
+from cartesio_cli.stack import load_problem
+
+STACK = ROOT / "stacks" / "g1_torque.yaml"
+GRAVITY = 9.81
+MU = 0.8  # the stack's friction_coeff
+SOLE_X, SOLE_Y = (-0.05, 0.12), (-0.025, 0.025)  # the stack's CoP limits
+
+
+def _check_contacts(ci: AccelerationController, tol: float = 1e-6) -> None:
+    """Every wrench in its friction pyramid and its CoP in its sole, every torque within its
+    effort, the base's rows of ``τ`` zero (the equations of motion hold)."""
+    robot = ci.robot
+    contacts = ci.contacts
+    assert contacts is not None
+    effort = np.asarray(robot.model.effortLimit)
+    for frame, wrench in zip(contacts.frames, ci.last_wrenches, strict=True):
+        rotation = robot.data.oMf[frame].rotation
+        f, tau = rotation.T @ wrench[:3], rotation.T @ wrench[3:]
+        fz = f[2]
+        assert fz >= -tol
+        assert (
+            abs(f[0]) <= MU / math.sqrt(2) * fz + tol and abs(f[1]) <= MU / math.sqrt(2) * fz + tol
+        )
+        assert SOLE_X[0] * fz - tol <= -tau[1] <= SOLE_X[1] * fz + tol
+        assert SOLE_Y[0] * fz - tol <= tau[0] <= SOLE_Y[1] * fz + tol
+    torque = ci.last_torque
+    assert torque is not None
+    assert np.all(np.abs(torque[6:]) <= effort[6:] * (1 + 1e-6) + tol)
+    assert np.abs(torque[:6]).max() < 1e-4 * max(1.0, float(np.abs(torque).max()))
+
+
+def test_standing_still_the_soles_carry_the_weight_within_their_cones_and_soles() -> None:
+    session = Session.build(STACK)
+    loop = session.loop
+    ci = loop.controller
+    assert isinstance(ci, AccelerationController)
+    weight = sum(inertia.mass for inertia in session.robot.model.inertias) * GRAVITY
+    for _ in range(300):
+        loop.tick()
+        _check_contacts(ci)
+    assert ci.last_wrenches[:, 2].sum() == pytest.approx(weight, rel=1e-3)
+    assert loop.stats.statuses == {"ok": 300}
+
+
+def test_moving_the_centre_of_mass_sideways_moves_the_centre_of_pressure_under_it() -> None:
+    """3 cm towards the left foot: at rest again the soles' net centre of pressure is under
+    the centre of mass (the wrenches balance gravity's moment, not just its weight)."""
+    session = Session.build(STACK)
+    loop = session.loop
+    ci = loop.controller
+    assert isinstance(ci, AccelerationController) and ci.contacts is not None
+    com = ci.get_task("Com")
+    goal = com.get_position_reference() + np.array([0.0, 0.03, 0.0])
+    com.set_position_reference(goal)
+    for _ in range(2000):
+        loop.tick()
+        _check_contacts(ci)
+    assert np.linalg.norm(session.robot.com() - goal) < 2e-3
+    oMf = session.robot.data.oMf
+    force, moment = np.zeros(3), np.zeros(3)
+    for frame, wrench in zip(ci.contacts.frames, ci.last_wrenches, strict=True):
+        force += wrench[:3]
+        moment += np.cross(oMf[frame].translation, wrench[:3]) + wrench[3:]
+    ground = oMf[ci.contacts.frames[0]].translation[2]
+    cop = np.array([-moment[1], moment[0]]) / force[2] + ground * force[:2] / force[2]
+    np.testing.assert_allclose(cop, session.robot.com()[:2], atol=2e-3)
+    assert loop.stats.statuses == {"ok": 2000}
+
+
+def test_the_contact_types_name_what_they_need() -> None:
+    problem = load_problem(STACK)
+    with pytest.raises(CartesioError, match="it needs the 'acceleration' controller") as caught:
+        IkController(Session.build(STACK).robot, problem, 1e-3)
+    assert caught.value.task is not None
+    problem.constraints = [c for c in problem.constraints if c.type != "DynamicFeasibility"]
+    with pytest.raises(CartesioError, match="needs its contacts|DynamicFeasibility"):
+        AccelerationController(Session.build(STACK).robot, problem, 1e-3)
+
+
+@pytest.mark.slow
+def test_g1_stands_10_s_on_torques_and_takes_a_push() -> None:
+    """MuJoCo, closed loop, torque motors: 10 s standing (drift < 1 cm, tilt < 1°), every
+    tick within the cones, soles and efforts; then a 30 N, 0.1 s lateral push on the pelvis
+    (80 N, the stabilizer test's, is not held yet: docs/stack-format.md)."""
+    session = Session.build(STACK, backend="mujoco", feedback=True)
+    loop, sim = session.loop, session.backend
+    ci = loop.controller
+    assert isinstance(ci, AccelerationController)
+    pelvis = mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
+    start = sim.base_pose()
+    for _ in range(10_000):
+        loop.tick()
+        _check_contacts(ci, tol=1e-5)
+    pose = sim.base_pose()
+    assert np.linalg.norm(pose.translation - start.translation) < 0.01
+    assert math.degrees(math.acos(min(1.0, pose.rotation[2, 2]))) < 1.0
+    tilt = 0.0
+    for k in range(2000):
+        sim.data.xfrc_applied[pelvis, :3] = [0.0, 30.0, 0.0] if k < 100 else 0.0
+        loop.tick()
+        _check_contacts(ci, tol=1e-5)
+        tilt = max(tilt, math.degrees(math.acos(min(1.0, sim.base_pose().rotation[2, 2]))))
+    assert tilt < 5.0 and sim.base_pose().translation[2] > 0.7
+    assert loop.stats.statuses == {"ok": 12_000}
