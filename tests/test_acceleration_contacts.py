@@ -4,6 +4,7 @@ kinematic model and standing in MuJoCo on torque motors (``stacks/g1_torque.yaml
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -13,6 +14,7 @@ from conftest import ROOT
 from cartesio_cli.controllers.acceleration import AccelerationController
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.robot.source import RobotSource
 from cartesio_cli.session import Session
 from cartesio_cli.stack import load_problem
 
@@ -118,3 +120,59 @@ def test_g1_stands_10_s_on_torques_and_takes_a_push() -> None:
         tilt = max(tilt, math.degrees(math.acos(min(1.0, sim.base_pose().rotation[2, 2]))))
     assert tilt < 5.0 and sim.base_pose().translation[2] > 0.7
     assert loop.stats.statuses == {"ok": 12_000}
+
+
+PLUGIN_STACK = """
+solver_options: {regularization: 1.0e-6, back_end: qpoases}
+stack:
+  - [left_foot, right_foot]
+  - [com]
+  - [postural, force_l, force_r]
+constraints: [dynamics, fc_l, fc_r, cop_l, cop_r, flim_l, flim_r, tlim, jlim, vlim]
+left_foot: {lib_name: libcartesio_acceleration_support.so, type: Cartesian,
+            distal_link: left_sole, lambda: 1.0e-6, lambda2: 0.01}
+right_foot: {lib_name: libcartesio_acceleration_support.so, type: Cartesian,
+             distal_link: right_sole, lambda: 1.0e-6, lambda2: 0.01}
+com: {lib_name: libcartesio_acceleration_support.so, type: Com, lambda: 0.002}
+postural: {lib_name: libcartesio_acceleration_support.so, type: Postural, lambda: 0.001}
+force_l: {lib_name: libcartesio_acceleration_support.so, type: Force, link: left_sole,
+          weight: 1.0e-6}
+force_r: {lib_name: libcartesio_acceleration_support.so, type: Force, link: right_sole,
+          weight: 1.0e-6}
+dynamics: {lib_name: libcartesio_acceleration_support.so, type: DynamicFeasibility,
+           contacts: [left_sole, right_sole], dynamics: true}
+fc_l: {lib_name: libcartesio_acceleration_support.so, type: FrictionCone, link: left_sole,
+       friction_coeff: 0.8, local: true}
+fc_r: {lib_name: libcartesio_acceleration_support.so, type: FrictionCone, link: right_sole,
+       friction_coeff: 0.8, local: true}
+cop_l: {lib_name: libcartesio_acceleration_support.so, type: CoP, link: left_sole,
+        x_limits: [-0.05, 0.12], y_limits: [-0.025, 0.025]}
+cop_r: {lib_name: libcartesio_acceleration_support.so, type: CoP, link: right_sole,
+        x_limits: [-0.05, 0.12], y_limits: [-0.025, 0.025]}
+flim_l: {lib_name: libcartesio_acceleration_support.so, type: ForceLimits, link: left_sole,
+         min: [-1000, -1000, 0, -100, -100, -100], max: [1000, 1000, 1000, 100, 100, 100],
+         local: false}
+flim_r: {lib_name: libcartesio_acceleration_support.so, type: ForceLimits, link: right_sole,
+         min: [-1000, -1000, 0, -100, -100, -100], max: [1000, 1000, 1000, 100, 100, 100]}
+tlim: {lib_name: libcartesio_acceleration_support.so, type: TorqueLimits,
+       contacts: [left_sole, right_sole]}
+jlim: {lib_name: libcartesio_acceleration_support.so, type: JointLimits}
+vlim: {lib_name: libcartesio_acceleration_support.so, type: VelocityLimits}
+"""
+
+
+def test_a_stack_in_the_acceleration_plugins_format_loads_unchanged(tmp_path: Path) -> None:
+    """CartesI/O's own keys and ``lib_name``s (the solver options it names are noted and
+    left: PIQP solves); standing still, the wrenches carry the weight."""
+    path = tmp_path / "plugin.yaml"
+    path.write_text(PLUGIN_STACK)
+    problem = load_problem(path)
+    session = Session.build(problem, robot=RobotSource(ROOT / "robots" / "g1.yaml"),
+                            controller="acceleration")  # fmt: skip
+    loop = session.loop
+    for _ in range(100):
+        loop.tick()
+        _check_contacts(loop.controller)  # type: ignore[arg-type]
+    weight = sum(inertia.mass for inertia in session.robot.model.inertias) * GRAVITY
+    assert loop.controller.last_wrenches[:, 2].sum() == pytest.approx(weight, rel=1e-3)  # type: ignore[attr-defined]
+    assert loop.stats.statuses == {"ok": 100}

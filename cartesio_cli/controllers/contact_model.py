@@ -59,6 +59,13 @@ class ContactModel:
                     f"(contacts: {', '.join(self.links)})",
                     "link",
                 )
+        if self.torque is not None:
+            named = self.torque.spec.params["contacts"]
+            if named and set(named) != set(self.links):
+                raise self.torque.spec.error(
+                    f"contacts {named} differ from DynamicFeasibility's {self.links}",
+                    "contacts",
+                )
         self.jacobians = np.zeros((len(self.links), WRENCH, robot.nv))
 
     def column(self, link: str) -> int:

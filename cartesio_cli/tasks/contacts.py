@@ -218,6 +218,7 @@ FORCE_LIMITS_TYPE = builtin_type(
         "link": _LINK,
         "min": Key(_wrench, help="lower bound of the wrench (world axes)"),
         "max": Key(_wrench, help="upper bound of the wrench (world axes)"),
+        "local": Key(rules.boolean, False, "CartesI/O's (which does not use it): world axes"),
     },
     summary="bounds on a contact's wrench",
 )

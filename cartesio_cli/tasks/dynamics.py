@@ -3,13 +3,16 @@ equations of motion (taken by the ``acceleration`` controller only)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.stack.problem import TaskSpec
-from cartesio_cli.stack.registry import Reference, TaskKind
+from cartesio_cli.stack.registry import Key, Reference, TaskKind
 from cartesio_cli.tasks.base import InequalityConstraint, builtin_type, floating_base_mask
 
 
@@ -62,8 +65,18 @@ class TorqueLimitsConstraint(InequalityConstraint):
         return np.asarray(tau)[self.rows]
 
 
+def _contacts(value: Any, key: str) -> list[str]:
+    items = rules.sequence(value, key, 0, 16)
+    return [rules.name(item, f"{key}[{i}]") for i, item in enumerate(items)]
+
+
 TORQUE_LIMITS_TYPE = builtin_type(
     TorqueLimitsConstraint,
     Reference.NONE,
+    keys={
+        "contacts": Key(
+            _contacts, [], "CartesI/O's: the contact links (their wrenches always enter here)"
+        )
+    },
     summary="joint torques within the URDF effort limits (acceleration controller)",
 )
