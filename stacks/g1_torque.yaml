@@ -20,7 +20,7 @@ constraints: [Dynamics, LeftCone, RightCone, LeftCop, RightCop, TorqueLimits, Jo
               VelocityLimits]
 
 solver_options:
-  back_end: piqp
+  back_end: daqp   # 1.2 ms a tick against PIQP's 2.2 (the same solution)
 
 LeftFoot: &foot
   type: Cartesian
