@@ -75,7 +75,11 @@ class Session:
         model = RobotModel((robot or RobotSource()).config(problem))
         dt = 1.0 / rate
         name = controller or problem.controller or "ik"
-        ci: CartesianInterface = controller_class(name)(model, problem, dt)
+        try:
+            implementation = controller_class(name)
+        except CartesioError as exc:  # the stack's `controller:` key may name it
+            raise exc.located(file=problem.source) from None
+        ci: CartesianInterface = implementation(model, problem, dt)
         schedule = TargetSchedule(ci, problem.targets) if problem.targets else None
         robot_backend = make_backend(backend, model, feedback, problem.scene)
         loop = ControlLoop(model, ci, robot_backend, dt, schedule, feedback=feedback)

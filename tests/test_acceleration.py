@@ -178,3 +178,16 @@ def test_lambda2_sets_the_derivative_gain_as_in_cartesios_plugin() -> None:
     gains = {r.task.label: (r.kp, r.kd) for r in ctl._rows}
     assert gains["Hand"] == pytest.approx((0.04 / DT**2, 0.3 / DT))
     assert gains["Postural"] == pytest.approx((0.01 / DT**2, 2 * np.sqrt(0.01) / DT))
+
+
+def test_a_stack_names_its_controller() -> None:
+    chosen = problem_from_dict({**_stack(), "controller": "acceleration"})
+    assert Session.build(chosen).controller.name == "acceleration"
+    assert Session.build(chosen, controller="ik").controller.name == "ik"
+    typo = problem_from_dict({**_stack(), "controller": "acceleraton"}, ROOT / "stacks" / "t.yaml")
+    with pytest.raises(CartesioError, match="unknown controller 'acceleraton'") as caught:
+        Session.build(typo)
+    assert "acceleration" in caught.value.suggestions and caught.value.file is not None
+    with pytest.raises(CartesioError, match="controller's name") as bad:
+        problem_from_dict({**_stack(), "controller": 3})
+    assert bad.value.key == "controller"

@@ -201,7 +201,7 @@ def test_controller_swap_mid_motion_keeps_joint_positions_continuous() -> None:
         )
         < 1e-3
     )
-    with pytest.raises(CartesioError, match=r"unknown controller 'iq' \(available: ik"):
+    with pytest.raises(CartesioError, match=r"unknown controller 'iq' \(available: .*ik"):
         session.loop.load_controller("iq")
 
 

@@ -64,7 +64,18 @@ LIMIT_RANGES = {
 
 #: Public handle methods outside the task API (interface/task_api.py): the interface calls
 #: them (every tick, on reset), or only in-process code reads them.
-IN_PROCESS_ONLY = frozenset({"update", "reset", "properties", "get_limits", "get_current_posture"})
+IN_PROCESS_ONLY = frozenset(
+    {
+        "update",
+        "reset",
+        "properties",
+        "get_limits",
+        "get_current_posture",
+        # the control process's row writers (record/layout.py's RowEncoder.encode_live)
+        "write_pose_row",
+        "write_posture_row",
+    }
+)
 
 
 class TaskHandle:

@@ -121,17 +121,9 @@ def problem_from_dict(data: Any, path: Path | None = None) -> Problem:
     scene = data.get("scene", []) or []
     if not isinstance(scene, list) or not all(isinstance(o, dict) for o in scene):
         raise fail("expected a list of objects (mappings with name, type, size, ...)", "scene")
-    controller = data.get("controller")
-    if controller is not None:
-        from cartesio_cli.controllers.registry import available_controllers
-
-        names = available_controllers()
-        if not isinstance(controller, str) or controller not in names:
-            raise fail(
-                f"unknown controller {quote(controller)} (available: {', '.join(names)})",
-                "controller",
-                suggestions=close_matches(str(controller), names),
-            )
+    controller = data.get("controller")  # a registered name: checked when it is built
+    if controller is not None and not (isinstance(controller, str) and controller.isidentifier()):
+        raise fail(f"expected a controller's name, got {quote(controller)}", "controller")
     feedback = data.get("feedback", []) or []
     if not isinstance(feedback, list) or not all(isinstance(m, dict) for m in feedback):
         raise fail("expected a list of modules (mappings with a 'type')", "feedback")
