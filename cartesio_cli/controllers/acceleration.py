@@ -150,7 +150,11 @@ class AccelerationController(IkController):
         if self.contacts is not None:  # the unknowns: q̈ and the wrenches
             options = problem.solver_options
             self.solver = HierarchicalQp(
-                self.size, options.back_end, options.regularization, options.tolerance
+                self.size,
+                options.back_end,
+                options.regularization,
+                options.tolerance,
+                damping=options.damping,
             )
         self._zero = np.zeros(robot.nv)
         self._identity = np.eye(self.size)[: robot.nv]
