@@ -31,7 +31,11 @@ from cartesio_cli.backends.mujoco_home import FREE_JOINT_NAME, home_ctrl, home_s
 from cartesio_cli.backends.mujoco_obstacles import ObstacleSlots
 from cartesio_cli.backends.mujoco_options import MujocoOptions
 from cartesio_cli.backends.mujoco_scene import build_scene
-from cartesio_cli.backends.mujoco_torque import TorqueActuation, joint_actuators
+from cartesio_cli.backends.mujoco_torque import (
+    TorqueActuation,
+    joint_actuators,
+    robot_joint_actuators,
+)
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.collision import Obstacle
 from cartesio_cli.robot.model import RobotModel
@@ -133,14 +137,7 @@ def _actuator_map(robot: RobotModel, model: mujoco.MjModel) -> _ActuatorMap:
     pos: list[tuple[int, int]] = []
     cont: list[tuple[int, int]] = []
     vel: list[tuple[int, int]] = []
-    pm = robot.model
-    for aid in range(model.nu):
-        if model.actuator_trntype[aid] != mujoco.mjtTrn.mjTRN_JOINT:
-            continue
-        name = model.joint(int(model.actuator_trnid[aid, 0])).name
-        if not pm.existJointName(name):
-            continue
-        joint = pm.joints[pm.getJointId(name)]
+    for aid, joint in robot_joint_actuators(robot, model):
         if model.actuator_biasprm[aid, 1] != 0:  # position servo: bias -kp * q
             (pos if joint.nq == 1 else cont).append((aid, joint.idx_q))
         else:

@@ -11,6 +11,7 @@ servos exactly.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import mujoco
@@ -76,17 +77,19 @@ class TorqueActuation:
         data.ctrl[self.actuators] = torque[self.dofs]
 
 
-def joint_actuators(robot: Any, model: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Ids of the actuators on the robot's 1-dof joints, and each joint's velocity index."""
+def robot_joint_actuators(robot: Any, model: Any) -> Iterator[tuple[int, Any]]:
+    """Each actuator on a joint of the robot's model: its id and the Pinocchio joint (the
+    others, on joints the model locks, keep their home command)."""
     pm = robot.model
-    ids: list[int] = []
-    dofs: list[int] = []
     for aid in range(model.nu):
         if model.actuator_trntype[aid] != mujoco.mjtTrn.mjTRN_JOINT:
             continue
         name = model.joint(int(model.actuator_trnid[aid, 0])).name
-        if not pm.existJointName(name):
-            continue
-        ids.append(aid)
-        dofs.append(int(pm.joints[pm.getJointId(name)].idx_v))
-    return np.array(ids, dtype=int), np.array(dofs, dtype=int)
+        if pm.existJointName(name):
+            yield aid, pm.joints[pm.getJointId(name)]
+
+
+def joint_actuators(robot: Any, model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Ids of the actuators on the robot's joints, and each joint's velocity index."""
+    pairs = [(aid, int(joint.idx_v)) for aid, joint in robot_joint_actuators(robot, model)]
+    return np.array([p[0] for p in pairs], dtype=int), np.array([p[1] for p in pairs], dtype=int)

@@ -44,7 +44,7 @@ from cartesio_cli.controllers.contact_model import check_no_contacts, contact_mo
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.model import RobotModel
-from cartesio_cli.solver.hqp import HierarchicalQp, HqpResult, LevelProblem
+from cartesio_cli.solver.hqp import HqpResult, LevelProblem
 from cartesio_cli.stack.problem import Problem
 from cartesio_cli.tasks.base import Task
 from cartesio_cli.tasks.cartesian import CartesianTask
@@ -148,14 +148,7 @@ class AccelerationController(IkController):
         self._impedance = any(isinstance(r.task, InteractionTask) for r in self._rows)
         self.size = robot.nv if self.contacts is None else self.contacts.size
         if self.contacts is not None:  # the unknowns: q̈ and the wrenches
-            options = problem.solver_options
-            self.solver = HierarchicalQp(
-                self.size,
-                options.back_end,
-                options.regularization,
-                options.tolerance,
-                damping=options.damping,
-            )
+            self.solver = self._solver(self.size, problem)
         self._zero = np.zeros(robot.nv)
         self._identity = np.eye(self.size)[: robot.nv]
         self._ones = np.ones(robot.nv)

@@ -100,14 +100,7 @@ class IkController(CartesianInterface):
         self.regularizers = [factory.task(s) for s in problem.regularization_tasks]
         # Subtask parents that are not in the stack are built too: list them last.
         self.tasks: dict[str, Task] = factory.tasks
-        options = problem.solver_options
-        self.solver = HierarchicalQp(
-            robot.nv,
-            options.back_end,
-            options.regularization,
-            options.tolerance,
-            damping=options.damping,
-        )
+        self.solver = self._solver(robot.nv, problem)
         # Tasks listed under ``constraints`` are equalities above every level: they form a
         # leading level, so they are kept exactly whenever the bounds allow it.
         solved_levels = ([self.equalities] if self.equalities else []) + self.levels
@@ -123,6 +116,15 @@ class IkController(CartesianInterface):
         self.tick = 0
         self._give_scene(robot, problem)
         self._register_tasks(self.tasks)
+
+    @staticmethod
+    def _solver(size: int, problem: Problem) -> HierarchicalQp:
+        """The hierarchy's solver for ``size`` unknowns, with the stack's solver options."""
+        options = problem.solver_options
+        return HierarchicalQp(
+            size, options.back_end, options.regularization, options.tolerance,
+            damping=options.damping,
+        )  # fmt: skip
 
     def _accepts_dynamics_items(self) -> bool:
         """Whether this controller's unknown is ``q̈`` (constraints from the dynamics)."""

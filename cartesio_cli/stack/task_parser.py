@@ -94,22 +94,21 @@ def _parse_common(spec: TaskSpec, raw: Mapping[str, Any], rows_are_joints: bool)
         spec.name = str(check("name", isinstance(raw["name"], str) and bool(raw["name"]), "a name"))
     if "active" in raw:
         spec.active = check("active", isinstance(raw["active"], bool), "true or false")
+
+    def gain(key: str, maximum: float, meaning: str) -> float:
+        value = finite_number(raw[key], lambda m: spec.error(m, key), 0.0)
+        if value > maximum:
+            raise spec.error(
+                f"expected a number in [0, {maximum:g}] ({meaning}), got {quote(raw[key])}", key
+            )
+        return value
+
     if "lambda" in raw:
-        spec.lambda_ = finite_number(raw["lambda"], lambda m: spec.error(m, "lambda"), 0.0)
-        if spec.lambda_ > LAMBDA_MAX:
-            raise spec.error(
-                f"expected a number in [0, {LAMBDA_MAX:g}] (the fraction of the error corrected "
-                f"per control period), got {quote(raw['lambda'])}",
-                "lambda",
-            )
+        spec.lambda_ = gain(
+            "lambda", LAMBDA_MAX, "the fraction of the error corrected per control period"
+        )
     if "lambda2" in raw:  # the acceleration controller's derivative gain (CartesI/O's)
-        spec.lambda2 = finite_number(raw["lambda2"], lambda m: spec.error(m, "lambda2"), 0.0)
-        if spec.lambda2 > LAMBDA2_MAX:
-            raise spec.error(
-                f"expected a number in [0, {LAMBDA2_MAX:g}] (the derivative gain times the "
-                f"control period), got {quote(raw['lambda2'])}",
-                "lambda2",
-            )
+        spec.lambda2 = gain("lambda2", LAMBDA2_MAX, "the derivative gain times the control period")
     if "weight" in raw:
         spec.weight = _parse_weight(spec, raw["weight"], rows_are_joints)
     for key in ("indices", "remove_indices"):
