@@ -15,6 +15,7 @@ feedback and final errors) and fire-and-forget streaming of references on the to
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -164,12 +165,11 @@ class RosClient(CartesianClient):
     def action_client(self, task: str) -> Any:
         """The (cached) reach action client of a task."""
         from cartesio_msgs.action import Reach
-        from rclpy.action import ActionClient
 
         client = self._actions.get(task)
         if client is None:
             topic = names.task_topic(task, names.REACH)
-            client = self._actions[task] = ActionClient(self.ros.node, Reach, topic)
+            client = self._actions[task] = _action_client(self.ros.node, Reach, topic)
         return client
 
     @property
@@ -189,3 +189,20 @@ class RosClient(CartesianClient):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _action_client(node: Any, action: Any, topic: str) -> Any:
+    """An rclpy ``ActionClient`` that can be created while the node spins in another thread.
+
+    rclpy registers the client with the node before it creates the lock its callbacks take,
+    so a spinning executor can call it first ("'ActionClient' object has no attribute
+    '_lock'") and the goal is never sent: the lock exists before it is registered here.
+    """
+    from rclpy.action import ActionClient
+
+    class SpinSafeActionClient(ActionClient):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            self._lock = threading.Lock()
+            super().__init__(*args, **kwargs)
+
+    return SpinSafeActionClient(node, action, topic)
