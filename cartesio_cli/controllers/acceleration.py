@@ -210,11 +210,9 @@ class AccelerationController(IkController):
             levels.insert(0, first)
             C, c_l, c_u = contacts.inequalities(mass, bias)
             G, h_l, h_u = np.vstack([G, C]), np.r_[h_l, c_l], np.r_[h_u, c_u]
-        elif self._torque_limits is not None:
-            limits = self._torque_limits
-            T = np.zeros((limits.max_rows, self.size))
-            low, high = np.empty(limits.max_rows), np.empty(limits.max_rows)
-            limits.fill(T, low, high, dt, self.tick)
+        elif self._torque_limits is not None:  # the mass and bias of this tick, once
+            assert mass is not None and bias is not None
+            T, low, high = self._torque_limits.torque_rows(mass, bias, self.size)
             G, h_l, h_u = np.vstack([G, T]), np.r_[h_l, low], np.r_[h_u, high]
         hard = self.contacts is not None or bool(self.equalities)
         result = self.solver.solve(

@@ -109,15 +109,10 @@ class ContactModel:
         lower.append(np.full(count, -np.inf))
         upper.append(np.zeros(count))
         if self.torque is not None:
-            limited = self.torque.rows
-            T = np.zeros((limited.size, self.size))
-            T[:, : self.nv] = mass[limited]
-            for k in range(len(self.links)):
-                start = self.nv + WRENCH * k
-                T[:, start : start + WRENCH] = -self.jacobians[k][:, limited].T
+            T, low, high = self.torque.torque_rows(mass, bias, self.size, self.jacobians)
             rows.append(T)
-            lower.append(-self.torque.effort - bias[limited])
-            upper.append(self.torque.effort - bias[limited])
+            lower.append(low)
+            upper.append(high)
         if not rows:
             return np.zeros((0, self.size)), np.zeros(0), np.zeros(0)
         return np.vstack(rows), np.concatenate(lower), np.concatenate(upper)

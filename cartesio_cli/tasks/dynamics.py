@@ -52,17 +52,26 @@ class TorqueLimitsConstraint(InequalityConstraint):
         robot = self.robot
         mass = pin.crba(robot.model, robot.data, robot.q)
         bias = pin.nonLinearEffects(robot.model, robot.data, robot.q, robot.v)
-        n, rows = self.max_rows, self.rows
-        G[:n] = mass[rows]  # Pinocchio 4 returns the whole symmetric matrix
-        np.subtract(-self.effort, bias[rows], out=h_l[:n])
-        np.subtract(self.effort, bias[rows], out=h_u[:n])
+        rows, low, high = self.torque_rows(mass, bias, G.shape[1])
+        n = self.max_rows
+        G[:n], h_l[:n], h_u[:n] = rows, low, high
         return n
 
-    def torques_of(self, acceleration: np.ndarray) -> np.ndarray:
-        """The limited joints' torques for ``acceleration`` now (for checks and tests)."""
-        robot = self.robot
-        tau = pin.rnea(robot.model, robot.data, robot.q, robot.v, acceleration)
-        return np.asarray(tau)[self.rows]
+    def torque_rows(
+        self,
+        mass: np.ndarray,
+        bias: np.ndarray,
+        size: int,
+        contact_jacobians: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The rows over an unknown of ``size`` (``q̈``, then 6 per contact wrench, whose
+        world-aligned Jacobians are ``contact_jacobians``) for ``M(q)`` and ``h(q, v)``."""
+        limited, nv = self.rows, mass.shape[0]
+        G = np.zeros((limited.size, size))
+        G[:, :nv] = mass[limited]  # Pinocchio 4 returns the whole symmetric matrix
+        for k, jacobian in enumerate(() if contact_jacobians is None else contact_jacobians):
+            G[:, nv + 6 * k : nv + 6 * k + 6] = -jacobian[:, limited].T
+        return G, -self.effort - bias[limited], self.effort - bias[limited]
 
 
 def _contacts(value: Any, key: str) -> list[str]:
