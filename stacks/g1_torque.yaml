@@ -2,8 +2,8 @@
 # `load_controller("acceleration", stack)` swaps it in).
 # CartesI/O acceleration-plugin names: the soles' wrenches are unknowns next to q̈
 # (DynamicFeasibility), each within its friction cone and with its centre of pressure inside
-# the sole (the rectangle of the MuJoCo model's four contact spheres); torques within the URDF
-# efforts.
+# the sole (the rectangle of the MuJoCo model's four contact spheres), twisting no more than
+# the sole's friction holds; torques within the URDF efforts.
 #   level 0: the soles held where they are: zero acceleration, damped (no stiff pull against
 #            the floor's compliance)
 #   level 1: the centre of mass over the feet, the pelvis upright
@@ -31,7 +31,8 @@ RightFoot: {<<: *foot, distal_link: right_sole}
 
 Com:
   type: Com
-  lambda: 0.002    # K_p = 2000 /s², critically damped
+  lambda: 1.0e-5   # K_p = 10 /s²: compliant, a push moves the body instead of tipping it
+  lambda2: 0.004   # K_d = 4 /s
 
 Waist:
   type: Cartesian

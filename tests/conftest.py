@@ -13,6 +13,11 @@ from cartesio_cli.robot import RobotConfig, RobotModel
 from cartesio_cli.stack import problem_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
+# G1's feet for the stabilizer: the ankle links with their F/T sensors, the sole below them
+G1_FEET = [
+    {"link": "left_ankle_roll_link", "sole_depth": 0.035},
+    {"link": "right_ankle_roll_link", "sole_depth": 0.035},
+]
 
 # Panda: the hand at top priority, a posture below, joint and velocity limits.
 PANDA_HAND_STACK: dict[str, Any] = {

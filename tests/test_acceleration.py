@@ -122,6 +122,34 @@ def test_the_torques_are_the_inverse_dynamics_and_their_limits_hold() -> None:
     assert peaks[False] > 1.2, peaks
 
 
+def test_a_joint_past_its_velocity_limit_is_braked_within_the_torque_limits() -> None:
+    """A Panda arriving at 1.5× joint 1's velocity limit with 1 N·m of torque to spare: the
+    bounds on the next velocity ask for more than the torques give, so the controller brakes
+    (the fallback of a failed solve): every torque within its effort, the joint slowing."""
+    stack = _stack(
+        constraints=["VelocityLimits", "TorqueLimits"], TorqueLimits={"type": "TorqueLimits"}
+    )
+    model = robot("panda")
+    gravity = pin.computeGeneralizedGravity(model.model, model.data, model.q)
+    model.model.effortLimit[:] = np.abs(gravity) + 1.0
+    effort = np.asarray(model.model.effortLimit)
+    ctl = AccelerationController(model, problem_from_dict(stack), DT)
+    q, v = model.q.copy(), np.zeros(model.nv)
+    v[0] = 1.5 * model.model.velocityLimit[0]
+    speeds, statuses = [], set()
+    for tick in range(200):
+        model.update(q, v)
+        result = ctl.update(tick * DT, DT)
+        statuses.add(result.status)
+        assert np.all(np.abs(ctl.last_torque) <= effort * (1 + 1e-6)), ctl.last_torque / effort
+        v = result.x
+        q = model.integrate(q, v, DT)
+        speeds.append(abs(v[0]))
+    assert statuses & {"failed", "infeasible"}, statuses
+    assert all(b <= a + 1e-9 for a, b in zip(speeds, speeds[1:], strict=False))
+    assert speeds[-1] < speeds[0]
+
+
 @pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
 def test_hot_swaps_between_ik_and_acceleration_move_no_joint_by_more_than_1_mrad(
     backend: str,

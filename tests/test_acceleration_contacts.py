@@ -8,8 +8,9 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 import pytest
-from conftest import ROOT
+from conftest import G1_FEET, ROOT
 
 from cartesio_cli.controllers.acceleration import AccelerationController
 from cartesio_cli.controllers.ik import IkController
@@ -41,10 +42,49 @@ def _check_contacts(ci: AccelerationController, tol: float = 1e-6) -> None:
         )
         assert SOLE_X[0] * fz - tol <= -tau[1] <= SOLE_X[1] * fz + tol
         assert SOLE_Y[0] * fz - tol <= tau[0] <= SOLE_Y[1] * fz + tol
+        # the twist about the sole's normal: at most what friction at the corners holds
+        centre = np.array([sum(SOLE_X) / 2, sum(SOLE_Y) / 2, 0.0])
+        twist = tau[2] - np.cross(centre, f)[2]
+        reach = MU / math.sqrt(2) * (SOLE_X[1] - SOLE_X[0] + SOLE_Y[1] - SOLE_Y[0]) / 2 * fz
+        assert abs(twist) <= reach + tol
     torque = ci.last_torque
     assert torque is not None
     assert np.all(np.abs(torque[6:]) <= effort[6:] * (1 + 1e-6) + tol)
     assert np.abs(torque[:6]).max() < 1e-4 * max(1.0, float(np.abs(torque).max()))
+
+
+def _corner_wrench(forces: np.ndarray) -> np.ndarray:
+    """The wrench (at the sole's origin, its axes) of one force at each corner of the sole."""
+    corners = np.array([[x, y, 0.0] for x in SOLE_X for y in SOLE_Y])
+    return np.r_[forces.sum(axis=0), np.cross(corners, forces).sum(axis=0)]
+
+
+def test_a_sole_twists_only_as_much_as_friction_at_its_corners_holds() -> None:
+    """The CoP rows with a cone on the same link bound the moment about the sole's normal:
+    every wrench that forces at the corners (each in its pyramid) can make passes, the
+    largest twist of a centred load is reached, and a sole carrying no weight cannot twist
+    (without these rows an unloaded foot was spun about z and G1 fell under an 80 N push)."""
+    problem = load_problem(STACK)
+    ci = AccelerationController(Session.build(STACK).robot, problem, 1e-3)
+    cop = next(c for c in ci.contacts.cops if c.link == "left_sole")
+    mu = MU / math.sqrt(2)
+    rotation = pin.rpy.rpyToMatrix(0.1, -0.2, 0.7)  # a tilted sole: world-axes wrenches
+    rotate = np.zeros((6, 6))
+    rotate[:3, :3] = rotate[3:, 3:] = rotation
+    rows = cop.yaw_rows(rotation, mu)
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        normal = rng.uniform(0.0, 100.0, 4)
+        tangent = rng.uniform(-1.0, 1.0, (4, 2))
+        tangent[rng.random((4, 2)) < 0.5] = rng.choice([-1.0, 1.0])  # on the pyramid's edges
+        local = _corner_wrench(np.c_[tangent * mu * normal[:, None], normal])
+        assert np.all(rows @ (rotate @ local) <= 1e-9 * normal.sum())
+    half = (SOLE_X[1] - SOLE_X[0] + SOLE_Y[1] - SOLE_Y[0]) / 2
+    centre_x = sum(SOLE_X) / 2
+    for scale, held in ((0.99, True), (1.01, False)):  # 100 N under the centre, twisted
+        local = np.array([0.0, 0.0, 100.0, 0.0, -centre_x * 100.0, scale * mu * half * 100.0])
+        assert bool(np.all(rows @ (rotate @ local) <= 0.0)) is held
+    assert np.any(rows @ (rotate @ np.array([0, 0, 0, 0, 0, 1.0])) > 0.0)
 
 
 def test_standing_still_the_soles_carry_the_weight_within_their_cones_and_soles() -> None:
@@ -96,11 +136,15 @@ def test_the_contact_types_name_what_they_need() -> None:
 
 
 @pytest.mark.slow
-def test_g1_stands_10_s_on_torques_and_takes_a_push() -> None:
+def test_g1_stands_10_s_on_torques_and_takes_the_stabilizer_tests_push() -> None:
     """MuJoCo, closed loop, torque motors: 10 s standing (drift < 1 cm, tilt < 1°), every
-    tick within the cones, soles and efforts; then a 30 N, 0.1 s lateral push on the pelvis
-    (80 N, the stabilizer test's, is not held yet: docs/stack-format.md)."""
-    session = Session.build(STACK, backend="mujoco", feedback=True)
+    tick within the cones, soles and efforts; then the stabilizer test's 80 N, 0.1 s lateral
+    push on the pelvis is taken upright, with the measured centre of pressure inside the
+    feet (the velocity-level figures next to it: docs/stack-format.md)."""
+    problem = load_problem(STACK)
+    # a disabled stabilizer: only its measure of the centre of pressure, from the ankles' F/T
+    problem.feedback = [{"type": "Stabilizer", "feet": G1_FEET, "enabled": False}]
+    session = Session.build(problem, backend="mujoco", feedback=True)
     loop, sim = session.loop, session.backend
     ci = loop.controller
     assert isinstance(ci, AccelerationController)
@@ -112,13 +156,18 @@ def test_g1_stands_10_s_on_torques_and_takes_a_push() -> None:
     pose = sim.base_pose()
     assert np.linalg.norm(pose.translation - start.translation) < 0.01
     assert math.degrees(math.acos(min(1.0, pose.rotation[2, 2]))) < 1.0
-    tilt = 0.0
+    measure = loop.modules[0].measure
+    rest = measure(sim.read(), session.robot)[0][1]
+    tilt, excursion = 0.0, 0.0
     for k in range(2000):
-        sim.data.xfrc_applied[pelvis, :3] = [0.0, 30.0, 0.0] if k < 100 else 0.0
+        sim.data.xfrc_applied[pelvis, :3] = [0.0, 80.0, 0.0] if k < 100 else 0.0
         loop.tick()
         _check_contacts(ci, tol=1e-5)
         tilt = max(tilt, math.degrees(math.acos(min(1.0, sim.base_pose().rotation[2, 2]))))
-    assert tilt < 5.0 and sim.base_pose().translation[2] > 0.7
+        excursion = max(excursion, measure(sim.read(), session.robot)[0][1] - rest)
+    print(f"80 N push: peak CoP excursion {excursion * 1e3:.1f} mm, worst tilt {tilt:.2f} deg")
+    assert tilt < 2.0 and sim.base_pose().translation[2] > 0.7
+    assert 0.02 < excursion < 0.145  # it moved, within the left sole's outer edge
     assert loop.stats.statuses == {"ok": 12_000}
 
 

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import G1_FEET as FEET
 from conftest import ROOT
 
 from cartesio_cli.backends.base import RobotState
@@ -14,11 +15,6 @@ from cartesio_cli.feedback.stabilizer import center_of_pressure
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.session import Session
 from cartesio_cli.stack import load_problem
-
-FEET = [
-    {"link": "left_ankle_roll_link", "sole_depth": 0.035},
-    {"link": "right_ankle_roll_link", "sole_depth": 0.035},
-]
 
 
 def _sensor_reading(point_in_sensor: np.ndarray, ground_force: np.ndarray) -> tuple:  # type: ignore[type-arg]

@@ -228,6 +228,8 @@ class AccelerationController(IkController):
             self.last_wrenches = self.contacts.wrenches(x).copy()
         else:
             self.last_torque = np.asarray(pin.rnea(robot.model, robot.data, robot.q, v, x))
+        if result.status in ("failed", "infeasible") and self._torque_limits is not None:
+            self._torque_limits.saturate(self.last_torque)
         velocity = v + acceleration * dt
         self.last_result = HqpResult(velocity, result.status, result.message, result.level_status)
         return self.last_result
@@ -274,7 +276,8 @@ class AccelerationController(IkController):
         braking = LevelProblem(self._identity, -v / BRAKING_TIME, self._ones)
         free = np.full(self.size, np.inf)
         levels = [braking] if dynamics is None else [dynamics, braking]
-        result = self.solver.solve(levels, -free, free, G, h_l, h_u, hard_first_level=True)
+        hard = dynamics is not None  # the equations of motion hold; the braking is soft
+        result = self.solver.solve(levels, -free, free, G, h_l, h_u, hard_first_level=hard)
         if result.ok:
             return result.x
         fallback = np.zeros(self.size)

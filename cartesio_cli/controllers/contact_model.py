@@ -48,6 +48,7 @@ class ContactModel:
         self.size = robot.nv + WRENCH * len(self.links)
         self.cones = [i for i in items if isinstance(i, FrictionConeConstraint)]
         self.cops = [i for i in items if isinstance(i, CopConstraint)]
+        self._cone_of = {cone.link: cone for cone in self.cones}
         self.limits = [i for i in items if isinstance(i, ForceLimitsConstraint)]
         self.torque = next((i for i in items if isinstance(i, TorqueLimitsConstraint)), None)
         self.forces = [t for t in tasks if isinstance(t, ForceTask)]
@@ -101,10 +102,16 @@ class ContactModel:
             C[:, start : start + 3] = cone.rows(oMf[cone.frame].rotation)
             rows.append(C)
         for cop in self.cops:
-            C = np.zeros((cop.ROWS, self.size))
+            rotation = oMf[cop.frame].rotation
             start = self.column(cop.link)
-            C[:, start : start + WRENCH] = cop.rows(oMf[cop.frame].rotation)
+            C = np.zeros((cop.ROWS, self.size))
+            C[:, start : start + WRENCH] = cop.rows(rotation)
             rows.append(C)
+            friction = self._cone_of.get(cop.link)
+            if friction is not None:  # the twist a sole's friction can hold
+                Y = np.zeros((cop.YAW_ROWS, self.size))
+                Y[:, start : start + WRENCH] = cop.yaw_rows(rotation, friction.axis_friction)
+                rows.append(Y)
         count = sum(len(r) for r in rows)
         lower.append(np.full(count, -np.inf))
         upper.append(np.zeros(count))

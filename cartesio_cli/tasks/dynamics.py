@@ -73,6 +73,11 @@ class TorqueLimitsConstraint(InequalityConstraint):
             G[:, nv + 6 * k : nv + 6 * k + 6] = -jacobian[:, limited].T
         return G, -self.effort - bias[limited], self.effort - bias[limited]
 
+    def saturate(self, torque: np.ndarray) -> None:
+        """Clip ``torque`` (size nv, in place) to the efforts: what a fallback without a
+        solution sends, since its rows did not hold."""
+        torque[self.rows] = np.clip(torque[self.rows], -self.effort, self.effort)
+
 
 def _contacts(value: Any, key: str) -> list[str]:
     items = rules.sequence(value, key, 0, 16)
