@@ -16,8 +16,8 @@ stack:
   - [Com, Waist]
   - [Postural, LeftForce, RightForce]
 
-constraints: [Dynamics, LeftCone, RightCone, LeftCop, RightCop, TorqueLimits, JointLimits,
-              VelocityLimits]
+constraints: [Dynamics, LeftCone, RightCone, LeftCop, RightCop, LeftTwist, RightTwist,
+              TorqueLimits, JointLimits, VelocityLimits]
 
 solver_options:
   back_end: daqp   # 1.2 ms a tick against PIQP's 2.2 (the same solution)
@@ -67,6 +67,14 @@ LeftCop: &cop
   x_limits: [-0.05, 0.12]
   y_limits: [-0.025, 0.025]
 RightCop: {<<: *cop, link: right_sole}
+
+LeftTwist: &twist   # without it an unloaded foot could spin the robot about z
+  type: NormalTorque
+  link: left_sole
+  x_limits: [-0.05, 0.12]
+  y_limits: [-0.025, 0.025]
+  friction_coeff: 0.8
+RightTwist: {<<: *twist, link: right_sole}
 
 TorqueLimits:
   type: TorqueLimits

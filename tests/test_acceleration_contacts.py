@@ -60,18 +60,19 @@ def _corner_wrench(forces: np.ndarray) -> np.ndarray:
 
 
 def test_a_sole_twists_only_as_much_as_friction_at_its_corners_holds() -> None:
-    """The CoP rows with a cone on the same link bound the moment about the sole's normal:
+    """``NormalTorque`` bounds the moment about the sole's normal:
     every wrench that forces at the corners (each in its pyramid) can make passes, the
     largest twist of a centred load is reached, and a sole carrying no weight cannot twist
     (without these rows an unloaded foot was spun about z and G1 fell under an 80 N push)."""
     problem = load_problem(STACK)
     ci = AccelerationController(Session.build(STACK).robot, problem, 1e-3)
-    cop = next(c for c in ci.contacts.cops if c.link == "left_sole")
+    assert ci.contacts is not None
+    twist = next(c for c in ci.contacts.twists if c.link == "left_sole")
     mu = MU / math.sqrt(2)
     rotation = pin.rpy.rpyToMatrix(0.1, -0.2, 0.7)  # a tilted sole: world-axes wrenches
     rotate = np.zeros((6, 6))
     rotate[:3, :3] = rotate[3:, 3:] = rotation
-    rows = cop.yaw_rows(rotation, mu)
+    rows = twist.rows(rotation)
     rng = np.random.default_rng(7)
     for _ in range(2000):
         normal = rng.uniform(0.0, 100.0, 4)
@@ -177,7 +178,7 @@ stack:
   - [left_foot, right_foot]
   - [com]
   - [postural, force_l, force_r]
-constraints: [dynamics, fc_l, fc_r, cop_l, cop_r, flim_l, flim_r, tlim, jlim, vlim]
+constraints: [dynamics, fc_l, fc_r, cop_l, cop_r, nt_l, flim_l, flim_r, tlim, jlim, vlim]
 left_foot: {lib_name: libcartesio_acceleration_support.so, type: Cartesian,
             distal_link: left_sole, lambda: 1.0e-6, lambda2: 0.01}
 right_foot: {lib_name: libcartesio_acceleration_support.so, type: Cartesian,
@@ -198,6 +199,8 @@ cop_l: {lib_name: libcartesio_acceleration_support.so, type: CoP, link: left_sol
         x_limits: [-0.05, 0.12], y_limits: [-0.025, 0.025]}
 cop_r: {lib_name: libcartesio_acceleration_support.so, type: CoP, link: right_sole,
         x_limits: [-0.05, 0.12], y_limits: [-0.025, 0.025]}
+nt_l: {lib_name: libcartesio_acceleration_support.so, type: NormalTorque, link: left_sole,
+       x_limits: [-0.05, 0.12], y_limits: [-0.025, 0.025], friction_coeff: 0.8}
 flim_l: {lib_name: libcartesio_acceleration_support.so, type: ForceLimits, link: left_sole,
          min: [-1000, -1000, 0, -100, -100, -100], max: [1000, 1000, 1000, 100, 100, 100],
          local: false}

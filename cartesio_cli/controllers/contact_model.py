@@ -4,7 +4,7 @@ The unknown is ``x = [q̈; w_1; …; w_C]``: the joint accelerations, then one w
 axes, at the link's origin) per contact link of the stack's ``DynamicFeasibility``. This
 module writes what the contact types of :mod:`cartesio_cli.tasks.contacts` add to each tick's
 problem: the floating base's equations of motion (an equality above every level), the cone,
-centre-of-pressure and torque rows, the wrench bounds, the ``Force`` tasks' columns, and the
+centre-of-pressure, twist and torque rows, the wrench bounds, the ``Force`` tasks' columns, and the
 joint torques of a solution.
 """
 
@@ -24,6 +24,7 @@ from cartesio_cli.tasks.contacts import (
     ForceLimitsConstraint,
     ForceTask,
     FrictionConeConstraint,
+    NormalTorqueConstraint,
 )
 from cartesio_cli.tasks.dynamics import TorqueLimitsConstraint
 
@@ -48,11 +49,17 @@ class ContactModel:
         self.size = robot.nv + WRENCH * len(self.links)
         self.cones = [i for i in items if isinstance(i, FrictionConeConstraint)]
         self.cops = [i for i in items if isinstance(i, CopConstraint)]
-        self._cone_of = {cone.link: cone for cone in self.cones}
+        self.twists = [i for i in items if isinstance(i, NormalTorqueConstraint)]
         self.limits = [i for i in items if isinstance(i, ForceLimitsConstraint)]
         self.torque = next((i for i in items if isinstance(i, TorqueLimitsConstraint)), None)
         self.forces = [t for t in tasks if isinstance(t, ForceTask)]
-        linked: list[ContactItem] = [*self.cones, *self.cops, *self.limits, *self.forces]
+        linked: list[ContactItem] = [
+            *self.cones,
+            *self.cops,
+            *self.twists,
+            *self.limits,
+            *self.forces,
+        ]
         for item in linked:
             if item.link not in self.links:
                 raise item.spec.error(
@@ -91,7 +98,7 @@ class ContactModel:
     def inequalities(
         self, mass: np.ndarray, bias: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The cone, CoP and torque rows ``h_l <= G x <= h_u`` of this tick."""
+        """The cone, CoP, twist and torque rows ``h_l <= G x <= h_u`` of this tick."""
         rows: list[np.ndarray] = []
         lower: list[np.ndarray] = []
         upper: list[np.ndarray] = []
@@ -101,17 +108,12 @@ class ContactModel:
             start = self.column(cone.link)
             C[:, start : start + 3] = cone.rows(oMf[cone.frame].rotation)
             rows.append(C)
-        for cop in self.cops:
-            rotation = oMf[cop.frame].rotation
-            start = self.column(cop.link)
-            C = np.zeros((cop.ROWS, self.size))
-            C[:, start : start + WRENCH] = cop.rows(rotation)
+        sole_items: list[CopConstraint | NormalTorqueConstraint] = [*self.cops, *self.twists]
+        for item in sole_items:
+            C = np.zeros((item.ROWS, self.size))
+            start = self.column(item.link)
+            C[:, start : start + WRENCH] = item.rows(oMf[item.frame].rotation)
             rows.append(C)
-            friction = self._cone_of.get(cop.link)
-            if friction is not None:  # the twist a sole's friction can hold
-                Y = np.zeros((cop.YAW_ROWS, self.size))
-                Y[:, start : start + WRENCH] = cop.yaw_rows(rotation, friction.axis_friction)
-                rows.append(Y)
         count = sum(len(r) for r in rows)
         lower.append(np.full(count, -np.inf))
         upper.append(np.zeros(count))
@@ -169,7 +171,12 @@ def contact_model(
             i
             for i in [*items, *tasks]
             if isinstance(
-                i, FrictionConeConstraint | CopConstraint | ForceLimitsConstraint | ForceTask
+                i,
+                FrictionConeConstraint
+                | CopConstraint
+                | NormalTorqueConstraint
+                | ForceLimitsConstraint
+                | ForceTask,
             )
         ]
         if needy:

@@ -49,6 +49,7 @@ class TaskKind(StrEnum):
     DYNAMIC_FEASIBILITY = "DynamicFeasibility"
     FRICTION_CONE = "FrictionCone"
     COP = "CoP"
+    NORMAL_TORQUE = "NormalTorque"
     FORCE_LIMITS = "ForceLimits"
 
 
@@ -168,6 +169,7 @@ BUILTIN: dict[str, str] = {
     TaskKind.DYNAMIC_FEASIBILITY: "cartesio_cli.tasks.contacts:DYNAMIC_FEASIBILITY_TYPE",
     TaskKind.FRICTION_CONE: "cartesio_cli.tasks.contacts:FRICTION_CONE_TYPE",
     TaskKind.COP: "cartesio_cli.tasks.contacts:COP_TYPE",
+    TaskKind.NORMAL_TORQUE: "cartesio_cli.tasks.contacts:NORMAL_TORQUE_TYPE",
     TaskKind.FORCE_LIMITS: "cartesio_cli.tasks.contacts:FORCE_LIMITS_TYPE",
     TaskKind.COLLISION_TASK: "cartesio_cli.tasks.collision:TASK_TYPE",
 }

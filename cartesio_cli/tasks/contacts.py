@@ -8,8 +8,8 @@ six rows of the equations of motion become an equality above every level::
 
 ``FrictionCone`` keeps a contact's force in a linearised cone (the 5-row pyramid of
 CartesI/O, friction ``μ/√2`` per axis, in the link's axes with ``local`` or the world's),
-``CoP`` keeps its centre of pressure in a rectangle of the link's sole (with a cone on the
-same link, also the twist about the sole's normal within what friction holds), ``ForceLimits``
+``CoP`` keeps its centre of pressure in a rectangle of the link's sole, ``NormalTorque`` its
+twist about the sole's normal within what friction holds there, ``ForceLimits``
 bounds the wrench and a ``Force`` task pulls it towards a reference (zero: the smallest
 forces that do the job), with its weight, at its level. The velocity IK refuses them all.
 The rows are written by :class:`~cartesio_cli.controllers.acceleration.AccelerationController`.
@@ -107,14 +107,9 @@ class FrictionConeConstraint(ContactItem, InequalityConstraint):
         self.friction: float = spec.params["friction_coeff"]
         self.local: bool = spec.params["local"]
 
-    @property
-    def axis_friction(self) -> float:
-        """The pyramid's friction along each tangent axis, ``μ/√2`` (inside the cone)."""
-        return self.friction / math.sqrt(2.0)
-
     def rows(self, rotation: np.ndarray) -> np.ndarray:
         """``C`` with ``C f <= 0`` for the world force ``f``; ``rotation``: the link's."""
-        mu = self.axis_friction
+        mu = self.friction / math.sqrt(2.0)
         cone = np.array(
             [[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu], [0, 0, -1.0]]
         )
@@ -128,7 +123,6 @@ class CopConstraint(ContactItem, InequalityConstraint):
     kind = TaskKind.COP
     dynamics_level = True
     ROWS = 4
-    YAW_ROWS = 8
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
@@ -146,21 +140,45 @@ class CopConstraint(ContactItem, InequalityConstraint):
         local[3, [2, 3]] = [yl, -1.0]  # y_l f_z − τ_x <= 0
         return local @ _to_local(rotation)
 
-    def yaw_rows(self, rotation: np.ndarray, friction: float) -> np.ndarray:
-        """``C`` (8 × 6) with ``C w <= 0``: the moment about the sole's normal that friction
-        can hold, given the force and the tilting moments (the rectangle's contact wrench
-        cone, Caron, Pham and Nakamura, ICRA 2015). About the rectangle's centre, with half
-        sizes ``X``, ``Y`` and the cone's per-axis friction ``μ``::
 
-            τ_z >= −μ(X+Y) f_z + |Y f_x − μ τ_x| + |X f_y − μ τ_y|
-            τ_z <=  μ(X+Y) f_z − |Y f_x + μ τ_x| − |X f_y + μ τ_y|
+def _to_local(rotation: np.ndarray) -> np.ndarray:
+    """The 6 × 6 map of a world-axes wrench to the link's axes (``rotation``: the link's)."""
+    rotate = np.zeros((WRENCH, WRENCH))
+    rotate[:3, :3] = rotate[3:, 3:] = rotation.T
+    return rotate
 
-        Without these rows a sole carrying no weight could still twist the robot about z.
-        """
+
+class NormalTorqueConstraint(ContactItem, InequalityConstraint):
+    """The moment about a sole's normal within what friction at the corners of its
+    rectangle holds (CartesI/O's ``NormalTorque``; the rectangle's contact wrench cone,
+    Caron, Pham and Nakamura, ICRA 2015). About the rectangle's centre, with half sizes
+    ``X``, ``Y`` and the friction ``μ`` per tangent axis (``μ/√2``, the pyramid of
+    :class:`FrictionConeConstraint`)::
+
+        τ_z >= −μ(X+Y) f_z + |Y f_x − μ τ_x| + |X f_y − μ τ_y|
+        τ_z <=  μ(X+Y) f_z − |Y f_x + μ τ_x| − |X f_y + μ τ_y|
+
+    Without it a sole carrying no weight could still twist the robot about the normal.
+    """
+
+    kind = TaskKind.NORMAL_TORQUE
+    dynamics_level = True
+    ROWS = 8
+
+    def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
+        super().__init__(spec, robot)
+        self._link(spec, robot)
+        self.x_limits: tuple[float, float] = spec.params["x_limits"]
+        self.y_limits: tuple[float, float] = spec.params["y_limits"]
+        self.friction: float = spec.params["friction_coeff"]
+
+    def rows(self, rotation: np.ndarray) -> np.ndarray:
+        """``C`` (8 × 6) with ``C w <= 0`` for the world wrench ``w``; ``rotation``: the
+        link's."""
         (xl, xu), (yl, yu) = self.x_limits, self.y_limits
         X, Y, cx, cy = (xu - xl) / 2, (yu - yl) / 2, (xu + xl) / 2, (yu + yl) / 2
-        mu = friction
-        centred = np.zeros((8, WRENCH))  # on [f; τ] about the centre, in the link's axes
+        mu = self.friction / math.sqrt(2.0)
+        centred = np.zeros((self.ROWS, WRENCH))  # on [f; τ] about the centre, link axes
         k = 0
         for sz in (-1.0, 1.0):  # τ_z >= τ_min (sz −1), τ_z <= τ_max (sz +1)
             for s1 in (-1.0, 1.0):
@@ -172,13 +190,6 @@ class CopConstraint(ContactItem, InequalityConstraint):
         shift[3, 2], shift[4, 2] = -cy, cx
         shift[5, 0], shift[5, 1] = cy, -cx
         return centred @ shift @ _to_local(rotation)
-
-
-def _to_local(rotation: np.ndarray) -> np.ndarray:
-    """The 6 × 6 map of a world-axes wrench to the link's axes (``rotation``: the link's)."""
-    rotate = np.zeros((WRENCH, WRENCH))
-    rotate[:3, :3] = rotate[3:, 3:] = rotation.T
-    return rotate
 
 
 class ForceLimitsConstraint(ContactItem, InequalityConstraint):
@@ -249,6 +260,17 @@ COP_TYPE = builtin_type(
         "y_limits": Key(_interval, help="the sole's extent along the link's y [m]"),
     },
     summary="a flat foot's centre of pressure within its sole",
+)
+NORMAL_TORQUE_TYPE = builtin_type(
+    NormalTorqueConstraint,
+    Reference.NONE,
+    keys={
+        "link": _LINK,
+        "x_limits": Key(_interval, help="the sole's extent along the link's x [m]"),
+        "y_limits": Key(_interval, help="the sole's extent along the link's y [m]"),
+        "friction_coeff": Key(lambda v, k: rules.positive(v, k, 10.0), help="friction μ"),
+    },
+    summary="a flat foot's twist about its normal within what friction holds",
 )
 FORCE_LIMITS_TYPE = builtin_type(
     ForceLimitsConstraint,
