@@ -32,6 +32,8 @@ MAX_NAME_LENGTH = 256
 MAX_COORDINATE = 1e3
 #: Largest velocity command component (m/s, rad/s).
 MAX_TWIST = 1e2
+#: Largest force reference component (N, N·m): more than any robot this drives can push.
+MAX_FORCE_REFERENCE = 1e4
 #: Most waypoints in one command, entries of a posture or a weight list.
 MAX_ITEMS = 1000
 #: Longest waypoint time (s from now).

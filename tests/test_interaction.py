@@ -99,10 +99,11 @@ def test_stiffness_and_damping_are_checked_per_axis() -> None:
         assert caught.value.key == "stiffness" and caught.value.task == "Hand"
 
 
-def test_pressing_a_table_the_contact_force_is_the_springs() -> None:
+def test_pressing_a_table_with_the_springs_force_and_with_a_commanded_force() -> None:
     """The hand on a fixed table (MuJoCo, torque motors): at rest the table pushes back with
     exactly the spring's force ``K (x − x_ref)``, so a reference ``10 N / K`` into the
-    surface presses with 10 N (10 ± 1 N measured from MuJoCo's contact forces)."""
+    surface presses with 10 N; and with the reference on the surface, a commanded force
+    reference of 10 N down presses with 10 N (10 ± 1 N measured from MuJoCo's contacts)."""
     stiffness = 500.0
     stack = _stack(stiffness)
     stack["Hand"]["damping"] = [80.0] * 3 + [3.0] * 3
@@ -136,4 +137,9 @@ def test_pressing_a_table_the_contact_force_is_the_springs() -> None:
     force, height = press(target)
     assert force == pytest.approx(10.0, abs=1.0)
     assert force == pytest.approx(stiffness * (height - target), rel=0.01)
-    assert loop.stats.statuses == {"ok": 6000}
+    hand.set_force_reference([0.0, 0.0, -10.0, 0.0, 0.0, 0.0])  # the hand pushes down 10 N
+    force, height = press(touching)
+    print(f"commanded 10 N: measured {force:.2f} N (spring {stiffness * (height - touching):.2f})")
+    assert force == pytest.approx(10.0, abs=1.0)
+    assert force == pytest.approx(10.0 + stiffness * (height - touching), rel=0.01)
+    assert loop.stats.statuses == {"ok": 9000}

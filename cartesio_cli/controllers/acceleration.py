@@ -107,6 +107,7 @@ class _AccelerationRows:
             assert mass is not None
             wrench = task.stiffness * task.gains * task.e
             wrench += task.damping * (feedforward - task.J @ v)
+            wrench += task.force_reference
             b += task.J @ np.linalg.solve(mass, task.J.T @ wrench)
         else:
             b += self.kd * (feedforward - task.J @ v)

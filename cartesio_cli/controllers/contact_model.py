@@ -140,7 +140,7 @@ class ContactModel:
         level's rows of this task over ``x``)."""
         start = self.column(task.link)
         A[:, start : start + WRENCH] = np.eye(WRENCH)[task.rows]
-        b[:] = task.reference[task.rows]
+        b[:] = task.force_reference[task.rows]
 
     def wrenches(self, x: np.ndarray) -> np.ndarray:
         """The contact wrenches of a solution, one row per contact."""

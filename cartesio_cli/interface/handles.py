@@ -5,8 +5,9 @@ references, the control mode and the base link) and writes the task's reference 
 the controller then solves for it. Which handle a task gets is decided by the reference its
 type's registry record names; the methods each offers are the task API
 (:mod:`~cartesio_cli.interface.task_api`). The handles themselves live in
-:mod:`.task_handle` (every task), :mod:`.reference_handles` (poses, gaze targets, points) and
-:mod:`.posture_handle`.
+:mod:`.task_handle` (every task), :mod:`.reference_handles` (poses, gaze targets, points),
+:mod:`.posture_handle` and :mod:`.force_handle` (the force API of ``Interaction`` and
+``Force``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from cartesio_cli.errors import CartesioError
+from cartesio_cli.interface.force_handle import WITH_FORCE, ImpedanceHandle, WrenchHandle
 from cartesio_cli.interface.posture_handle import PosturalHandle
 from cartesio_cli.interface.reference_handles import (
     CartesianHandle,
@@ -36,7 +38,7 @@ from cartesio_cli.interface.task_handle import (
 )
 from cartesio_cli.stack.registry import Reference
 from cartesio_cli.tasks.base import Task
-from cartesio_cli.tasks.references import PROTOCOLS
+from cartesio_cli.tasks.references import PROTOCOLS, ForceReferenced
 
 __all__ = [
     "CONTROL_MODES",
@@ -49,12 +51,14 @@ __all__ = [
     "CartesianHandle",
     "ControlMode",
     "HandleHost",
+    "ImpedanceHandle",
     "LinkPoseHandle",
     "PointHandle",
     "PosturalHandle",
     "ReferenceHandle",
     "TaskHandle",
     "TaskState",
+    "WrenchHandle",
     "make_handle",
 ]
 
@@ -79,4 +83,15 @@ def make_handle(ci: HandleHost, task: Task) -> TaskHandle:
             f"{type(task).__name__} does not implement {protocol.__name__}",
             task=task.name,
         )
-    return HANDLES[reference](ci, task)
+    handle = HANDLES[reference]
+    if task.spec.task_type.force_reference:  # the force API next to the reference's
+        with_force = WITH_FORCE.get(handle)  # type: ignore[call-overload]
+        if with_force is None or not isinstance(task, ForceReferenced):
+            raise CartesioError(
+                f"a {task.spec.type} task takes a force reference, which a {reference} "
+                f"reference's handle cannot offer, or its class {type(task).__name__} does "
+                "not implement ForceReferenced",
+                task=task.name,
+            )
+        handle = with_force
+    return handle(ci, task)

@@ -164,6 +164,20 @@ class PostureTaskAPI(TaskAPI, Protocol):
         ...
 
 
+class ForceReferenceAPI(TaskAPI, Protocol):
+    """A wrench reference next to the task's own (the types whose record sets
+    ``force_reference``: ``Interaction``, ``Force``), used by the acceleration controller."""
+
+    def set_force_reference(self, wrench: Sequence[float]) -> None:
+        """``[f_x f_y f_z τ_x τ_y τ_z]`` (N, N·m, world axes): for ``Interaction`` the wrench
+        the link exerts on what it touches, for ``Force`` the one its contact takes."""
+        ...
+
+    def get_force_reference(self) -> np.ndarray:
+        """The force reference (world axes)."""
+        ...
+
+
 #: The API a task offers, by the reference its type names.
 API_BY_REFERENCE: dict[Reference, type] = {
     Reference.POSE: PoseTaskAPI,
@@ -172,7 +186,7 @@ API_BY_REFERENCE: dict[Reference, type] = {
     Reference.POSTURE: PostureTaskAPI,
     Reference.NONE: TaskAPI,
 }
-ALL_APIS: tuple[type, ...] = (PoseTaskAPI, PointTaskAPI, PostureTaskAPI)
+ALL_APIS: tuple[type, ...] = (PoseTaskAPI, PointTaskAPI, PostureTaskAPI, ForceReferenceAPI)
 """Between them, every method of every kind (a proxy for any task offers all of them)."""
 
 

@@ -74,6 +74,7 @@ IN_PROCESS_ONLY = frozenset(
         # the control process's row writers (record/layout.py's RowEncoder.encode_live)
         "write_pose_row",
         "write_posture_row",
+        "write_force_row",
     }
 )
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli.interface.force_handle import ForceReferenceMixin
 from cartesio_cli.interface.handles import PosturalHandle, ReferenceHandle
 from cartesio_cli.runtime.snapshot import Snapshot, TaskSnapshot
 
@@ -34,14 +35,16 @@ class TaskLayout:
     rows: int
     has_pose: bool
     # active, gain, mode, state, base; weight[rows]; error[rows]; ref 7, pose 7, twist 6;
-    # reference position of each posture joint
+    # reference position of each posture joint; the force reference (6)
     offset: int
     posture: list[str] = field(default_factory=list)  # joints of a posture reference
+    force: bool = False  # a force reference (Interaction, Force)
 
     @property
     def size(self) -> int:
         """Number of floats."""
-        return 5 + 2 * self.rows + (20 if self.has_pose else 0) + len(self.posture)
+        blocks = (20 if self.has_pose else 0) + len(self.posture) + (6 if self.force else 0)
+        return 5 + 2 * self.rows + blocks
 
 
 @dataclass
@@ -166,6 +169,7 @@ def layout_for(loop: Any, snapshot: Snapshot, sim: Any | None = None, version: i
             has_pose=t.pose is not None and t.reference is not None,
             offset=0,
             posture=list(t.posture_reference or {}),
+            force=t.force_reference is not None,
         )
         for t in snapshot.tasks.values()
     ]
@@ -196,11 +200,13 @@ class RowEncoder:
         self.strings = strings
         self.sim = sim
         self.truncated_contacts = 0
-        self._tasks = [(t.offset, t.rows, t.has_pose, len(t.posture)) for t in layout.tasks]
+        self._tasks = [
+            (t.offset, t.rows, t.has_pose, len(t.posture), t.force) for t in layout.tasks
+        ]
         self._names = [t.name for t in layout.tasks]
         self._postures = [t.posture for t in layout.tasks]
         self._bound: Any = None  # the controller encode_live's plan was made for
-        self._plan: list[tuple[Any, Any, int, int, int, int]] = []
+        self._plan: list[tuple[Any, Any, int, int, int, int, int]] = []
         self._frame_ids: list[int] = []
 
     def matches(self, snapshot: Snapshot) -> bool:
@@ -214,7 +220,8 @@ class RowEncoder:
             t.error.size == rows
             and (t.pose is not None) == has_pose
             and list(t.posture_reference or {}) == posture
-            for t, (_, rows, has_pose, _), posture in zip(
+            and (t.force_reference is not None) == force
+            for t, (_, rows, has_pose, _, force), posture in zip(
                 snapshot.tasks.values(), self._tasks, self._postures, strict=True
             )
         )
@@ -227,7 +234,7 @@ class RowEncoder:
         row[4] = code(snapshot.controller)
         row[5] = code(snapshot.solver_status)
         self._state(row, snapshot.q, snapshot.v, snapshot.com)
-        for task, (o, rows, has_pose, joints) in zip(
+        for task, (o, rows, has_pose, joints, force) in zip(
             snapshot.tasks.values(), self._tasks, strict=True
         ):
             self._task_head(row, o, task.active, task.lambda_, task.weight, task.error)
@@ -240,6 +247,9 @@ class RowEncoder:
                 o += 20
             if joints:
                 row[o : o + joints] = list(task.posture_reference.values())  # type: ignore[union-attr]
+                o += joints
+            if force:
+                row[o : o + 6] = task.force_reference
         self._frames(row, snapshot.frames)
         if self.sim is not None:
             self._encode_sim(row)
@@ -258,7 +268,7 @@ class RowEncoder:
         row[4] = code(controller.name)
         row[5] = code(controller.last_result.status)
         self._state(row, loop.q, loop.v, robot.com())
-        for handle, task, o, rows, pose_at, joints in self._plan:
+        for handle, task, o, rows, pose_at, joints, force_at in self._plan:
             self._task_head(row, o, task.active, task.lambda_, task.weights, task.e[task.rows])
             if pose_at:  # a ReferenceHandle
                 mode, state = handle.get_control_mode().value, handle.get_task_state().value
@@ -269,6 +279,8 @@ class RowEncoder:
             if joints:
                 end = o + 5 + 2 * rows + (20 if pose_at else 0)
                 handle.write_posture_row(row[end : end + joints])
+            if force_at:
+                handle.write_force_row(row[force_at : force_at + 6])
         o = self.layout.frames_offset
         for frame in self._frame_ids:
             row[o : o + 7] = pin.SE3ToXYZQUAT(robot.data.oMf[frame])
@@ -279,14 +291,17 @@ class RowEncoder:
     def _bind(self, controller: Any, robot: Any) -> None:
         """Resolve, once per controller, each task's handle and where its blocks sit."""
         self._plan = []
-        for name, (o, rows, has_pose, joints) in zip(self._names, self._tasks, strict=True):
+        for name, (o, rows, has_pose, joints, force) in zip(self._names, self._tasks, strict=True):
             handle = controller.get_task(name)
             if has_pose and not isinstance(handle, ReferenceHandle):
                 raise TypeError(f"task '{name}' has a pose block but no pose reference")
             if joints and not isinstance(handle, PosturalHandle):
                 raise TypeError(f"task '{name}' has a posture block but no posture reference")
+            if force and not isinstance(handle, ForceReferenceMixin):
+                raise TypeError(f"task '{name}' has a force block but no force reference")
             pose_at = o + 5 + 2 * rows if has_pose else 0
-            self._plan.append((handle, handle.task, o, rows, pose_at, joints))
+            force_at = o + 5 + 2 * rows + (20 if has_pose else 0) + joints if force else 0
+            self._plan.append((handle, handle.task, o, rows, pose_at, joints, force_at))
         self._frame_ids = [robot.frame_id(name) for name in self.layout.frames]
         self._bound = controller
 
@@ -379,6 +394,8 @@ class RowDecoder:
                 w += 20
             if t.posture:
                 posture = dict(zip(t.posture, row[w : w + len(t.posture)].tolist(), strict=True))
+                w += len(t.posture)
+            force = row[w : w + 6].copy() if t.force else None
             tasks[t.name] = TaskSnapshot(
                 name=t.name,
                 kind=t.kind,
@@ -394,6 +411,7 @@ class RowDecoder:
                 reference=reference,
                 velocity_reference=twist,
                 posture_reference=posture,
+                force_reference=force,
             )
         return Snapshot(
             tick=int(row[0]),

@@ -113,6 +113,25 @@ class RosTaskProxy(TaskProxy):
         msg.header.frame_id = frame or ""
         self._publish(TwistStamped, names.VELOCITY_REFERENCE, msg)
 
+    def stream_force_reference(self, wrench: Sequence[float]) -> None:
+        """Publish a force reference on ``<task>/force_reference`` (WrenchStamped, world)."""
+        from geometry_msgs.msg import WrenchStamped
+
+        from cartesio_cli.ros.conversions import stamp_now, wrench_msg
+
+        msg = WrenchStamped(wrench=wrench_msg(np.asarray(wrench, dtype=float)))
+        msg.header.stamp = stamp_now()
+        self._publish(WrenchStamped, names.FORCE_REFERENCE, msg)
+
+    def get_force_reference(self) -> np.ndarray:
+        """Not on the ROS 2 state topic yet (``TaskState`` has no field for it): ask a
+        threaded or in-process client."""
+        raise CartesioError(
+            "the force reference is not published over ROS 2 yet (TaskState has no field for "
+            "it); it is set with set_force_reference or <task>/force_reference",
+            task=self.name,
+        )
+
     def stream_reference_posture(self, posture: dict[str, float]) -> None:
         """Publish a posture on ``<task>/reference`` (JointState)."""
         from sensor_msgs.msg import JointState

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 from builtin_interfaces.msg import Time
 from cartesio_msgs.msg import State, TaskProperties, TaskState
-from geometry_msgs.msg import Point, Pose, Twist
+from geometry_msgs.msg import Point, Pose, Twist, Wrench
 from sensor_msgs.msg import JointState
 
 from cartesio_cli.errors import CartesioError
@@ -79,6 +79,20 @@ def twist_list(msg: Twist) -> list[float]:
     """A Twist as ``[vx, vy, vz, wx, wy, wz]``."""
     lin, ang = msg.linear, msg.angular
     return [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]
+
+
+def wrench_list(msg: Wrench) -> list[float]:
+    """A Wrench as ``[fx, fy, fz, τx, τy, τz]``."""
+    f, t = msg.force, msg.torque
+    return [f.x, f.y, f.z, t.x, t.y, t.z]
+
+
+def wrench_msg(values: Sequence[float] | np.ndarray) -> Wrench:
+    """Six numbers ``[f; τ]`` as a Wrench."""
+    msg = Wrench()
+    msg.force.x, msg.force.y, msg.force.z = (float(v) for v in values[:3])
+    msg.torque.x, msg.torque.y, msg.torque.z = (float(v) for v in values[3:6])
+    return msg
 
 
 def point_msg(values: Sequence[float] | np.ndarray) -> Point:

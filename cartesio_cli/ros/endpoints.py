@@ -9,7 +9,9 @@ CartesI/O's, under ``/cartesian``):
   ``<task>/set_control_mode`` and (Cartesian) ``<task>/set_base_link``;
 * point (Com, any point type): ``<task>/reference`` (PointStamped, world),
   ``<task>/set_control_mode``;
-* posture (Postural): ``<task>/reference`` (JointState, by joint name).
+* posture (Postural): ``<task>/reference`` (JointState, by joint name);
+* a force reference (Interaction, Force): ``<task>/force_reference`` (WrenchStamped, world
+  axes: the header's frame empty or ``world``).
 
 Global services: ``get_task_list``, ``load_controller``, ``reset`` (std_srvs/Trigger) and
 ``command`` (any runtime :class:`Command` as JSON — what :class:`RosClient` uses).
@@ -35,7 +37,7 @@ from cartesio_msgs.srv import (
     SetBaseLink,
     SetControlMode,
 )
-from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped, WrenchStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
@@ -44,11 +46,17 @@ from cartesio_cli import validation as rules
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.ros import guard, names
 from cartesio_cli.ros.bridge import CallResult, LoopBridge
-from cartesio_cli.ros.conversions import pose_args, posture_args, properties_msg, twist_list
+from cartesio_cli.ros.conversions import (
+    pose_args,
+    posture_args,
+    properties_msg,
+    twist_list,
+    wrench_list,
+)
 from cartesio_cli.ros.streams import LatestWins, merge_posture
 from cartesio_cli.runtime.commands import Command
 from cartesio_cli.runtime.snapshot import TaskSnapshot
-from cartesio_cli.stack.registry import Reference
+from cartesio_cli.stack.registry import Reference, takes_force_reference
 
 QUEUE_DEPTH = 10
 
@@ -88,6 +96,9 @@ class TaskEndpoints:
             self._service(SetControlMode, topic(names.SET_CONTROL_MODE), self._set_mode)
         if reference is Reference.POSE:
             self._service(SetBaseLink, topic(names.SET_BASE_LINK), self._set_base_link)
+        if takes_force_reference(task.kind):
+            force = topic(names.FORCE_REFERENCE)
+            self._subscribe(WrenchStamped, force, self._on_wrench, raw=True)
 
     # ------------------------------------------------------------------ plumbing
     def _service(self, srv_type: Any, name: str, callback: Any) -> None:
@@ -152,6 +163,20 @@ class TaskEndpoints:
             return {"position": [p.x, p.y, p.z]}
 
         self._stream("set_position_reference", args)
+
+    def _on_wrench(self, data: bytes) -> None:
+        def args() -> dict[str, Any]:
+            msg = deserialize_message(data, WrenchStamped)
+            frame = msg.header.frame_id
+            if frame and frame not in ("world", names.tf_frame("world")):
+                rules.name(frame, "the header's frame_id", task=self.name)
+                raise CartesioError(
+                    f"a force reference is in world axes, not '{frame}' (leave frame_id empty)",
+                    task=self.name,
+                )
+            return {"wrench": wrench_list(msg.wrench)}
+
+        self._stream("set_force_reference", args)
 
     def _on_posture(self, msg: JointState) -> None:
         try:

@@ -184,7 +184,18 @@ class TaskProxy:
         """Reference jerk limits."""
         self._call("set_jerk_limits", linear=float(linear), angular=float(angular))
 
+    def set_force_reference(self, wrench: Sequence[float]) -> None:
+        """The wrench reference, world axes (Interaction, Force)."""
+        self._call("set_force_reference", wrench=[float(x) for x in wrench])
+
     # ------------------------------------------------------------------ queries
+    def get_force_reference(self) -> np.ndarray:
+        """The force reference at the last published tick (Interaction, Force)."""
+        state = self._state()
+        if state.force_reference is None:
+            raise self._missing("force reference")
+        return state.force_reference.copy()
+
     def get_pose_reference(self) -> tuple[pin.SE3, np.ndarray]:
         """Reference pose and twist."""
         state = self._state()

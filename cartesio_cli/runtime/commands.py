@@ -107,6 +107,7 @@ ARGUMENT_RULES: dict[str, Callable[[Any, str], Any]] = {
     "weight": _weight,
     "position": lambda v, w: rules.vector(v, w, 3),
     "posture": _posture,
+    "wrench": lambda v, w: rules.vector(v, w, 6, rules.MAX_FORCE_REFERENCE),
     **{
         f"set_{kind}_limits.{key}": rule
         for kind in LIMIT_RANGES

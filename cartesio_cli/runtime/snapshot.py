@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from cartesio_cli.interface.force_handle import ForceReferenceMixin
 from cartesio_cli.interface.handles import LinkPoseHandle, PosturalHandle, ReferenceHandle
 from cartesio_cli.stack.registry import Reference, reference_of
 
@@ -37,6 +38,7 @@ class TaskSnapshot:
     reference: pin.SE3 | None = None
     velocity_reference: np.ndarray | None = None
     posture_reference: dict[str, float] | None = None
+    force_reference: np.ndarray | None = None  # Interaction, Force: [f; τ], world axes
 
     @property
     def reference_kind(self) -> Reference:
@@ -82,6 +84,9 @@ def take_snapshot(
             lambda_=task.lambda_,
             weight=task.weights.copy(),
             error=task.e[task.rows].copy(),
+            force_reference=(
+                handle.get_force_reference() if isinstance(handle, ForceReferenceMixin) else None
+            ),
         )
         if isinstance(handle, ReferenceHandle):
             reference, twist = handle.get_pose_reference()

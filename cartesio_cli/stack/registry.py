@@ -119,7 +119,9 @@ class TaskType:
     ``implementation`` is built as ``cls(spec, robot)`` (with ``parent_key``:
     ``cls(spec, robot, parent_task)``). ``rows_are_joints`` types take joint-named weights and
     no ``indices`` (they select joints with ``disabled_joints``). ``check(spec)`` runs after the
-    keys are parsed, for rules that tie several keys together.
+    keys are parsed, for rules that tie several keys together. ``force_reference`` types'
+    tasks implement :class:`~cartesio_cli.tasks.references.ForceReferenced` and offer the
+    force API (``set_force_reference``) next to their reference's.
     """
 
     name: str
@@ -131,6 +133,7 @@ class TaskType:
     parent_key: str | None = None
     rows_are_joints: bool = False
     check: Callable[[Any], None] | None = None
+    force_reference: bool = False  # its tasks also take a wrench reference (the force API)
 
     def parse_keys(self, raw: Mapping[str, Any], fail: Callable[[str, str], Exception]) -> dict:
         """The type-specific keys of ``raw`` parsed by their rules, defaults filled in.
@@ -225,6 +228,16 @@ def task_type(name: str) -> TaskType:
             f"unknown task type '{name}'", suggestions=close_matches(str(name), names)
         )
     return found
+
+
+def takes_force_reference(type_name: str) -> bool:
+    """Whether a type's tasks take a wrench reference (``False`` for a type this process
+    does not know)."""
+    try:
+        found = find_task_type(type_name)
+    except CartesioError:
+        return False
+    return found is not None and found.force_reference
 
 
 def reference_of(type_name: str) -> Reference:

@@ -208,8 +208,9 @@ class ForceLimitsConstraint(ContactItem, InequalityConstraint):
 
 
 class ForceTask(ContactItem, Task):
-    """A contact's wrench towards ``reference`` (zero by default), with the task's weight:
-    rows ``w = w_ref`` on the wrench unknowns (no joint rows: ``J`` is zero)."""
+    """A contact's wrench towards ``force_reference`` (the wrench the contact exerts on the
+    robot, world axes; zero by default), with the task's weight: rows ``w = w_ref`` on the
+    wrench unknowns (no joint rows: ``J`` is zero)."""
 
     kind = TaskKind.FORCE
     full_size = WRENCH
@@ -218,11 +219,11 @@ class ForceTask(ContactItem, Task):
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
         self._link(spec, robot)
-        self.reference = np.zeros(WRENCH)
+        self.force_reference = np.zeros(WRENCH)
         self.wrench = np.zeros(WRENCH)  # the contact's wrench at the last solve
 
     def compute(self) -> None:
-        self.e[:] = self.reference - self.wrench
+        self.e[:] = self.force_reference - self.wrench
 
 
 _LINK = Key(rules.name, help="the contact link")
@@ -231,6 +232,7 @@ FORCE_TYPE = builtin_type(
     Reference.NONE,
     keys={"link": _LINK},
     summary="a contact's wrench towards a reference (acceleration controller)",
+    force_reference=True,
 )
 DYNAMIC_FEASIBILITY_TYPE = builtin_type(
     DynamicFeasibilityConstraint,

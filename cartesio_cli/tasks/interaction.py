@@ -35,12 +35,15 @@ class InteractionTask(CartesianTask):
 
     On the ``acceleration`` controller its rows are CartesI/O's Interaction law::
 
-        J q̈ = a_ref + Λ⁻¹ (K e + D (v_ref − J v)) − J̇ v,     Λ⁻¹ = J M⁻¹ Jᵀ
+        J q̈ = a_ref + Λ⁻¹ (K e + D (v_ref − J v) + F_ref) − J̇ v,     Λ⁻¹ = J M⁻¹ Jᵀ
 
     with ``K`` = ``stiffness`` and ``D`` = ``damping`` (diagonal, per axis of the base link:
-    linear x y z, angular x y z) and ``e`` the Cartesian task's error. The torques it yields,
-    ``Jᵀ (K e + D ė)`` on top of the dynamics, make the link yield to an external force ``F``
-    by ``F / K`` at rest. On the velocity IK it is a Cartesian task (``lambda``).
+    linear x y z, angular x y z), ``e`` the Cartesian task's error and ``F_ref`` the force
+    reference (``set_force_reference``: the wrench the link exerts on what it touches). The
+    torques it yields, ``Jᵀ (K e + D ė + F_ref)`` on top of the dynamics, make the link yield
+    to an external force ``F`` by ``(F + F_ref) / K`` at rest, and press a surface its
+    reference lies on with ``F_ref``. On the velocity IK it is a Cartesian task (``lambda``)
+    and the force reference waits for the acceleration controller.
     """
 
     kind = TaskKind.INTERACTION
@@ -49,6 +52,7 @@ class InteractionTask(CartesianTask):
         super().__init__(spec, robot)
         self.stiffness = np.array(spec.params["stiffness"])
         self.damping = np.array(spec.params["damping"])
+        self.force_reference = np.zeros(6)
 
 
 TASK_TYPE = builtin_type(
@@ -61,4 +65,5 @@ TASK_TYPE = builtin_type(
     },
     summary="Cartesian impedance: a link held by a spring and a damper (acceleration controller)",
     check=CARTESIAN_TYPE.check,
+    force_reference=True,
 )

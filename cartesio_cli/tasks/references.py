@@ -71,6 +71,15 @@ class PostureReferenced(Protocol):
         ...
 
 
+@runtime_checkable
+class ForceReferenced(Protocol):
+    """A wrench reference ``[f; τ]`` (6, world axes) next to the task's reference kind: the
+    wrench an ``Interaction`` link exerts on what it touches, or the one a ``Force`` task's
+    contact takes (types whose record sets ``force_reference``)."""
+
+    force_reference: np.ndarray
+
+
 #: The protocol a task class must implement for each reference kind.
 PROTOCOLS: dict[Reference, type] = {
     Reference.POSE: BaseLinkMovable,

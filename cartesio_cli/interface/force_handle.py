@@ -1,0 +1,54 @@
+"""The force API of the handles whose task takes a wrench reference (``Interaction``,
+``Force``: types whose registry record sets ``force_reference``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from cartesio_cli import validation as rules
+from cartesio_cli.interface.reference_handles import CartesianHandle
+from cartesio_cli.interface.task_handle import TaskHandle
+from cartesio_cli.tasks.references import ForceReferenced
+
+WRENCH = 6
+
+
+class ForceReferenceMixin(TaskHandle):
+    """``set_force_reference`` / ``get_force_reference`` on a task with ``force_reference``."""
+
+    def set_force_reference(self, wrench: Sequence[float]) -> None:
+        """``[f_x f_y f_z τ_x τ_y τ_z]`` (N, N·m, world axes): for ``Interaction`` the wrench
+        the link exerts on what it touches, for ``Force`` the one its contact takes."""
+        values = rules.vector(wrench, "wrench", WRENCH, rules.MAX_FORCE_REFERENCE, task=self.name)
+        self._wrench_task.force_reference[:] = values
+
+    def get_force_reference(self) -> np.ndarray:
+        """The force reference (world axes)."""
+        return self._wrench_task.force_reference.copy()
+
+    def write_force_row(self, out: np.ndarray) -> None:
+        """The force reference into ``out`` (a snapshot row's block, each tick)."""
+        out[:] = self._wrench_task.force_reference
+
+    @property
+    def _wrench_task(self) -> ForceReferenced:
+        task = self.task
+        assert isinstance(task, ForceReferenced)
+        return task
+
+
+class ImpedanceHandle(ForceReferenceMixin, CartesianHandle):
+    """An ``Interaction`` task: a Cartesian task's API and the force reference."""
+
+
+class WrenchHandle(ForceReferenceMixin, TaskHandle):
+    """A ``Force`` task: the force reference on a contact's wrench."""
+
+
+#: The handle of a force-referenced task, by the handle its reference alone would get.
+WITH_FORCE: dict[type[TaskHandle], type[TaskHandle]] = {
+    CartesianHandle: ImpedanceHandle,
+    TaskHandle: WrenchHandle,
+}
