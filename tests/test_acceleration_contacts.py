@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 from conftest import G1_FEET, ROOT
 
 from cartesio_cli.controllers.acceleration import AccelerationController
@@ -17,7 +18,7 @@ from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.source import RobotSource
 from cartesio_cli.session import Session
-from cartesio_cli.stack import load_problem
+from cartesio_cli.stack import load_problem, problem_from_dict
 
 STACK = ROOT / "stacks" / "g1_torque.yaml"
 GRAVITY = 9.81
@@ -99,6 +100,29 @@ def test_standing_still_the_soles_carry_the_weight_within_their_cones_and_soles(
         _check_contacts(ci)
     assert ci.last_wrenches[:, 2].sum() == pytest.approx(weight, rel=1e-3)
     assert loop.stats.statuses == {"ok": 300}
+
+
+def test_the_soles_hold_exactly_in_a_level_or_as_constraints() -> None:
+    """The soles' zero acceleration holds to the solver's precision whether they are the
+    first level or equalities under ``constraints``: the wrenches carrying the weight are not
+    pulled towards zero by the solvers' regularisation (they were, by 1.3 mm/s², and the
+    constraint form was reported infeasible)."""
+    raw = yaml.safe_load(STACK.read_text())
+    raw["robot"] = str(ROOT / "robots" / "g1.yaml")
+    raw["constraints"] = [*raw["stack"][0], *raw["constraints"]]  # the soles' level
+    raw["stack"] = raw["stack"][1:]
+    for stack in (load_problem(STACK), problem_from_dict(raw, STACK)):
+        session = Session.build(stack)
+        loop = session.loop
+        ci = loop.controller
+        assert isinstance(ci, AccelerationController)
+        for _ in range(20):
+            loop.tick()
+            for name in ("LeftFoot", "RightFoot"):
+                task = ci.get_task(name).task
+                # 1 µm/s²: a micrometre in a second (it was 1.3 mm/s²)
+                assert np.abs(task.J @ ci.last_acceleration - task.b).max() < 1e-6
+        assert loop.stats.statuses == {"ok": 20}
 
 
 def test_moving_the_centre_of_mass_sideways_moves_the_centre_of_pressure_under_it() -> None:

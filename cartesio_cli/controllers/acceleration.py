@@ -150,6 +150,14 @@ class AccelerationController(IkController):
         self.size = robot.nv if self.contacts is None else self.contacts.size
         if self.contacts is not None:  # the unknowns: q̈ and the wrenches
             self.solver = self._solver(self.size, problem)
+        # The solvers' regularisation ε‖x‖² must not pull on a wrench that carries the
+        # robot (hundreds of newtons) more than on an acceleration: the QPs see the wrenches
+        # in units of the robot's weight (standing, its soles' z rows otherwise missed their
+        # zero acceleration by 1.3 mm/s²).
+        mass = sum(inertia.mass for inertia in robot.model.inertias)
+        weight = max(1.0, mass * float(np.linalg.norm(robot.model.gravity.linear)))
+        self._unknown_scale = np.ones(self.size)
+        self._unknown_scale[robot.nv :] = weight
         self._zero = np.zeros(robot.nv)
         self._identity = np.eye(self.size)[: robot.nv]
         self._ones = np.ones(robot.nv)
@@ -215,6 +223,14 @@ class AccelerationController(IkController):
             assert mass is not None and bias is not None
             T, low, high = self._torque_limits.torque_rows(mass, bias, self.size)
             G, h_l, h_u = np.vstack([G, T]), np.r_[h_l, low], np.r_[h_u, high]
+        if self.contacts is not None:  # the wrenches in units of the robot's weight
+            scale = self._unknown_scale
+            levels = [LevelProblem(level.A * scale, level.b, level.w) for level in levels]
+            if regularizer is not None:
+                regularizer = LevelProblem(regularizer.A * scale, regularizer.b, regularizer.w)
+            G = G * scale
+            lb /= scale
+            ub /= scale
         hard = self.contacts is not None or bool(self.equalities)
         result = self.solver.solve(
             levels, lb, ub, G, h_l, h_u, regularizer=regularizer, hard_first_level=hard
@@ -222,6 +238,8 @@ class AccelerationController(IkController):
         x = result.x
         if result.status in ("failed", "infeasible"):
             x = self._brake(v, levels[0] if self.contacts is not None else None, G, h_l, h_u)
+        if self.contacts is not None:
+            x = x * self._unknown_scale
         acceleration = x[:nv]
         self.last_acceleration = acceleration
         if self.contacts is not None:
