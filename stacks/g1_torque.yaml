@@ -81,6 +81,7 @@ TorqueLimits:
 
 JointLimits:
   type: JointLimits
+  margin: 0.02   # rad: a torque-driven joint tracks with errors; MuJoCo's limit is a wall
 
 VelocityLimits:
   type: VelocityLimits

@@ -17,6 +17,7 @@ from cartesio_cli.controllers.acceleration import AccelerationController
 from cartesio_cli.controllers.ik import IkController
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.robot.source import RobotSource
+from cartesio_cli.runtime.commands import Command
 from cartesio_cli.session import Session
 from cartesio_cli.stack import load_problem, problem_from_dict
 
@@ -194,6 +195,116 @@ def test_g1_stands_10_s_on_torques_and_takes_the_stabilizer_tests_push() -> None
     assert tilt < 2.0 and sim.base_pose().translation[2] > 0.7
     assert 0.02 < excursion < 0.145  # it moved, within the left sole's outer edge
     assert loop.stats.statuses == {"ok": 12_000}
+
+
+def _shift_over_the_left_sole(session: Session) -> np.ndarray:
+    """The centre of mass moved (filtered: 0.05 m/s, 0.2 m/s²) to 90 % of the way over the
+    left sole; the reference it started from."""
+    com = session.loop.controller.get_task("Com")
+    start = com.get_position_reference()
+    left = session.robot.frame_pose("left_sole").translation
+    com.set_velocity_limits(0.05, 1.0)
+    com.set_acceleration_limits(0.2, 1.0)
+    com.set_position_reference([start[0], 0.9 * left[1], start[2]])
+    return start
+
+
+def _lift(session: Session, up: float, inwards: float) -> pin.SE3:
+    """The right sole released and its foot task stiffened (K_p 100 /s²) towards ``up`` m
+    higher and ``inwards`` m towards the left; where it stood."""
+    ci = session.loop.controller
+    assert isinstance(ci, AccelerationController)
+    ci.set_contact("right_sole", False)
+    foot = ci.get_task("RightFoot")
+    foot.set_lambda(1e-4)
+    stood, _ = foot.get_pose_reference()
+    foot.set_pose_reference(pin.SE3(stood.rotation, stood.translation + [0, inwards, up]))
+    return stood
+
+
+def test_a_released_contact_takes_no_wrench_and_its_foot_moves() -> None:
+    """Kinematic model: the weight over the left sole, the right sole released: its wrench
+    is exactly zero and the left carries the robot; the foot lifts 3 cm; put down and made a
+    contact again, the weight spreads back over both soles. Bad names are refused."""
+    session = Session.build(STACK)
+    loop = session.loop
+    ci = loop.controller
+    assert isinstance(ci, AccelerationController)
+    weight = sum(inertia.mass for inertia in session.robot.model.inertias) * GRAVITY
+    start = _shift_over_the_left_sole(session)
+    for _ in range(4000):
+        loop.tick()
+    stood = _lift(session, 0.03, 0.0)
+    assert ci.get_contacts() == {"left_sole": True, "right_sole": False}
+    for _ in range(2000):
+        loop.tick()
+        _check_contacts(ci)
+        np.testing.assert_array_equal(ci.last_wrenches[1], np.zeros(6))
+        assert ci.last_wrenches[0, 2] == pytest.approx(weight, rel=1e-3)
+    height = session.robot.frame_pose("right_sole").translation[2] - stood.translation[2]
+    assert height == pytest.approx(0.03, abs=1e-3)
+    ci.get_task("RightFoot").set_pose_reference(stood)
+    for _ in range(2000):
+        loop.tick()
+    ci.set_contact("right_sole", True)
+    ci.get_task("Com").set_position_reference(start)
+    for _ in range(3000):
+        loop.tick()
+        _check_contacts(ci)
+    assert ci.last_wrenches[1, 2] == pytest.approx(weight / 2, rel=0.05)
+    assert loop.stats.statuses == {"ok": 11_000}
+    with pytest.raises(CartesioError, match="'right_foot' is not a contact.*right_sole"):
+        ci.set_contact("right_foot", False)
+    ik = Session.build(ROOT / "stacks" / "g1.yaml").loop
+    future = ik.commands.submit(
+        Command("set_contact", None, {"link": "right_sole", "active": False})
+    )
+    ik.tick()
+    with pytest.raises(CartesioError, match="the ik controller has no contacts"):
+        future.result(timeout=1.0)
+
+
+@pytest.mark.slow
+def test_g1_lifts_a_foot_on_torques_and_puts_it_down() -> None:
+    """MuJoCo, torque motors, closed loop: the weight over the left sole, the right sole
+    released, its foot lifted 3 cm (5 cm inwards, under the hip) and put down again, the
+    contact made again and the weight spread back: the foot really leaves the floor (MuJoCo
+    has no contact on it), the robot stays upright, every tick within the cones, soles and
+    efforts."""
+    session = Session.build(STACK, backend="mujoco", feedback=True)
+    loop, sim = session.loop, session.backend
+    ci = loop.controller
+    assert isinstance(ci, AccelerationController)
+    start_pose = sim.base_pose()
+    tilt = 0.0
+
+    def run(ticks: int) -> None:
+        nonlocal tilt
+        for _ in range(ticks):
+            loop.tick()
+            _check_contacts(ci, tol=1e-5)
+            tilt = max(tilt, math.degrees(math.acos(min(1.0, sim.base_pose().rotation[2, 2]))))
+
+    start = _shift_over_the_left_sole(session)
+    run(4000)
+    stood = _lift(session, 0.03, 0.05)
+    run(2000)
+    lifted = session.robot.frame_pose("right_sole").translation - stood.translation
+    assert lifted[2] > 0.025 and abs(lifted[1] - 0.05) < 0.01, lifted
+    assert "right_ankle_roll_link" not in sim.contact_bodies()  # in the air
+    ci.get_task("RightFoot").set_pose_reference(stood)
+    run(2000)
+    ci.set_contact("right_sole", True)
+    ci.get_task("RightFoot").set_lambda(1e-6)
+    ci.get_task("Com").set_position_reference(start)
+    run(3000)
+    assert "right_ankle_roll_link" in sim.contact_bodies()
+    assert ci.last_wrenches[1, 2] == pytest.approx(ci.last_wrenches[0, 2], rel=0.1)
+    assert tilt < 1.0
+    drift = sim.base_pose().translation[:2] - start_pose.translation[:2]
+    assert np.linalg.norm(drift) < 0.01
+    statuses = loop.stats.statuses
+    assert set(statuses) <= {"ok", "degraded"} and statuses.get("degraded", 0) <= 10, statuses
 
 
 PLUGIN_STACK = """

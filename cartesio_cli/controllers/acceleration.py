@@ -170,6 +170,17 @@ class AccelerationController(IkController):
     def _accepts_dynamics_items(self) -> bool:
         return True
 
+    def set_contact(self, link: str, active: bool) -> None:
+        """Release a contact of ``DynamicFeasibility`` (a foot about to lift: its wrench is
+        zero from the next tick) or make it one again (a foot put down, a hand placed)."""
+        if self.contacts is None:
+            raise CartesioError("this stack has no contacts (no DynamicFeasibility)")
+        self.contacts.set_active(link, active)
+
+    def get_contacts(self) -> dict[str, bool]:
+        """Each contact link of ``DynamicFeasibility``: whether it takes a wrench now."""
+        return {} if self.contacts is None else dict(self.contacts.active)
+
     def compute_bounds(self) -> None:
         """The velocity IK's bounds on the next velocity, with the braking distance of every
         joint before its position limit (:meth:`JointLimitsConstraint.apply_braking`)."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from cartesio_cli.errors import CartesioError
+from cartesio_cli.errors import CartesioError, close_matches
 from cartesio_cli.robot.model import RobotModel
 from cartesio_cli.tasks.base import InequalityConstraint, Task
 from cartesio_cli.tasks.contacts import (
@@ -75,6 +75,18 @@ class ContactModel:
                     "contacts",
                 )
         self.jacobians = np.zeros((len(self.links), WRENCH, robot.nv))
+        self.active = dict.fromkeys(self.links, True)  # released contacts take no wrench
+
+    def set_active(self, link: str, active: bool) -> None:
+        """Make ``link`` a contact again, or release it (its wrench is zero from the next
+        tick: move the load off it first, the foot or hand is then free to move)."""
+        if link not in self.active:
+            raise CartesioError(
+                f"'{link}' is not a contact of DynamicFeasibility "
+                f"(contacts: {', '.join(self.links)})",
+                suggestions=close_matches(link, self.links),
+            )
+        self.active[link] = bool(active)
 
     def column(self, link: str) -> int:
         """Where the wrench of ``link`` starts in ``x``."""
@@ -127,13 +139,18 @@ class ContactModel:
         return np.vstack(rows), np.concatenate(lower), np.concatenate(upper)
 
     def bounds(self, lb: np.ndarray, ub: np.ndarray) -> None:
-        """The wrench bounds (``ForceLimits``) into ``lb``/``ub`` (size of ``x``)."""
+        """The wrench bounds (``ForceLimits``; zero for a released contact) into ``lb``/``ub``
+        (size of ``x``)."""
         lb[self.nv :] = -np.inf
         ub[self.nv :] = np.inf
         for limit in self.limits:
             start = self.column(limit.link)
             lb[start : start + WRENCH] = np.maximum(lb[start : start + WRENCH], limit.low)
             ub[start : start + WRENCH] = np.minimum(ub[start : start + WRENCH], limit.high)
+        for link, active in self.active.items():
+            if not active:
+                start = self.column(link)
+                lb[start : start + WRENCH] = ub[start : start + WRENCH] = 0.0
 
     def force_rows(self, task: ForceTask, A: np.ndarray, b: np.ndarray) -> None:
         """A ``Force`` task's rows ``w = w_ref`` into its slice of a level (``A``: the

@@ -27,6 +27,7 @@ CHEAT_SHEET = (
     ("global", "status()  stop()  reset()  wait()  state()  tasks  client  tb()  help(T.move)"),
     ("safety", 'safety()  obstacle("ball", "sphere", at=[x, y, z], radius=0.05)'),
     ("", 'move_obstacle("ball", [x, y, z])  remove_obstacle("ball")'),
+    ("contacts", 'contact("right_sole", False)  (released: a foot to lift)  contact("right_sole")'),
     ("raw", "T.set_pose_reference(SE3(...)), T.get_task_state(), ... (the CartesianInterface)"),
 )
 
@@ -74,6 +75,11 @@ class Helpers:
                 lambda s: all(t.state == "online" for t in s.tasks.values()), timeout
             )
         )
+
+    def contact(self, link: str, active: bool = True) -> None:
+        """Make ``link`` a contact again, or release it (``contact("right_sole", False)``:
+        a foot about to lift; acceleration controller)."""
+        self.client.set_contact(link, active)
 
     def obstacle(
         self, name: str, type: str = "sphere", at: Any = (0.0, 0.0, 0.0), **size: Any
@@ -130,6 +136,7 @@ def build_namespace(client: Any, extras: dict[str, Any] | None = None) -> dict[s
         "obstacle",
         "move_obstacle",
         "remove_obstacle",
+        "contact",
     ):
         namespace[name] = getattr(helpers, name)
     namespace.update(client=client, tasks=tasks, keys=_keys_helper(client, tasks))

@@ -331,6 +331,11 @@ class CartesianClient:
         """Swap the running controller implementation."""
         return str(self.call(Command("load_controller", None, {"name": name})))
 
+    def set_contact(self, link: str, active: bool) -> None:
+        """Release a contact of the acceleration controller (``False``: a foot about to
+        lift) or make it one again."""
+        self.call(Command("set_contact", None, {"link": link, "active": bool(active)}))
+
     def add_obstacle(self, shape: dict[str, Any]) -> None:
         """Avoid one more obstacle: ``{name, type, size | radius [, length], pose}``
         (:mod:`cartesio_cli.stack.shapes`)."""

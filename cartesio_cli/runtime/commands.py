@@ -139,6 +139,8 @@ GLOBAL_METHODS: dict[str, dict[str, Arg]] = {
     # stack: a stack file path (default: the running controller's stack)
     "load_controller": {"name": _NAME, "stack": _optional(lambda v, w: rules.name(v, w, 4096))},
     "set_module": {"name": _NAME, "enabled": _BOOL},
+    # A contact of the acceleration controller released (a foot lifted) or made again.
+    "set_contact": {"link": _NAME, "active": _BOOL},
     # A behaviour's state machine changed state (for the recording; the robot is untouched).
     "record_transition": {"machine": _NAME, "source": _NAME, "target": _NAME, "event": _NAME},
     # Run-time obstacles (cartesio_cli.stack.shapes: one shape format everywhere).

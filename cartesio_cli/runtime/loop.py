@@ -194,6 +194,14 @@ class ControlLoop:
                 return self.controller.reset()
             if command.method == "set_module":
                 return self.module(str(args["name"])).set_enabled(bool(args["enabled"]))
+            if command.method == "set_contact":
+                setter = getattr(self.controller, "set_contact", None)
+                if setter is None:
+                    raise CartesioError(
+                        f"the {self.controller.name} controller has no contacts (the "
+                        "acceleration controller with DynamicFeasibility has)"
+                    )
+                return setter(str(args["link"]), bool(args["active"]))
             if command.method == "record_transition":
                 for listener in self.transition_listeners:
                     listener(self.time, **args)
