@@ -31,9 +31,10 @@ def build_modules(
     entries: list[dict[str, Any]], ci: CartesianInterface, source: object = None
 ) -> list[FeedbackModule]:
     """Modules from the ``feedback:`` list of a stack: ``[{type: Stabilizer, ...}, ...]``."""
+    from cartesio_cli.feedback.admittance import Admittance
     from cartesio_cli.feedback.stabilizer import Stabilizer
 
-    kinds: dict[str, Any] = {"Stabilizer": Stabilizer}
+    kinds: dict[str, Any] = {"Stabilizer": Stabilizer, "Admittance": Admittance}
     modules: list[FeedbackModule] = []
     for i, entry in enumerate(entries):
         options = dict(entry)

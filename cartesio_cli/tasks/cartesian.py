@@ -51,6 +51,9 @@ class CartesianTask(LinkTask):
         self.reference = self.current_pose()
         self.velocity_reference = self.v_ff  # the feed-forward twist, written by the interface
         self.velocity_guard: SingularityGuard | None = link_guard(self, self.base_id)
+        #: A feedback module's shift of the reference, ``[Δp; Δθ]`` in the base frame (the
+        #: admittance's yield): the task tracks ``(p_ref + Δp, exp3(Δθ) R_ref)``.
+        self.reference_offset: np.ndarray | None = None
 
     def set_base(self, base_link: str) -> None:
         """Express the task in another base link, keeping the reference still in the world."""
@@ -84,7 +87,13 @@ class CartesianTask(LinkTask):
             pose = robot.pose(self.distal_id, self.base_id)
             position, rotation_t = pose.translation, pose.rotation.T
         np.subtract(self._ref_position, position, out=self._e_linear)
-        self._e_angular[:] = pin.log3(self._ref_rotation.dot(rotation_t))
+        offset = self.reference_offset
+        if offset is None:
+            self._e_angular[:] = pin.log3(self._ref_rotation.dot(rotation_t))
+            return
+        self._e_linear += offset[:3]
+        shifted = pin.exp3(offset[3:]).dot(self._ref_rotation)
+        self._e_angular[:] = pin.log3(shifted.dot(rotation_t))
 
 
 TASK_TYPE = builtin_type(
