@@ -6,15 +6,17 @@
 # the sole's friction holds; torques within the URDF efforts.
 #   level 0: the soles held where they are: zero acceleration, damped (no stiff pull against
 #            the floor's compliance)
-#   level 1: the centre of mass over the feet, the pelvis upright
-#   level 2: a posture, and the smallest wrenches that do the job
+#   level 1: the centre of mass over the feet and the pelvis upright, weighed against a soft
+#            posture and the smallest wrenches that do the job. The posture shares the level
+#            (TSID's structure): strictly below, it could not stop the null-space motions the
+#            level above starts, and a centre of mass asked for more than the soles can give
+#            was made up by whipping the torso round until the solves failed.
 robot: ../robots/g1.yaml
 controller: acceleration
 
 stack:
   - [LeftFoot, RightFoot]
-  - [Com, Waist]
-  - [Postural, LeftForce, RightForce]
+  - [Com, Waist, Postural, LeftForce, RightForce]
 
 constraints: [Dynamics, LeftCone, RightCone, LeftCop, RightCop, LeftTwist, RightTwist,
               TorqueLimits, JointLimits, VelocityLimits]
@@ -42,7 +44,8 @@ Waist:
 
 Postural:
   type: Postural
-  lambda: 0.001
+  lambda: 1.0e-5   # K_p = 10 /s²
+  weight: 1.0e-3
 
 LeftForce: &force
   type: Force

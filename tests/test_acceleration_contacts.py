@@ -236,11 +236,17 @@ def test_a_released_contact_takes_no_wrench_and_its_foot_moves() -> None:
         loop.tick()
     stood = _lift(session, 0.03, 0.0)
     assert ci.get_contacts() == {"left_sole": True, "right_sole": False}
+    scratch = session.robot.model.createData()
     for _ in range(2000):
         loop.tick()
         _check_contacts(ci)
         np.testing.assert_array_equal(ci.last_wrenches[1], np.zeros(6))
-        assert ci.last_wrenches[0, 2] == pytest.approx(weight, rel=1e-3)
+        # the left sole carries the robot: Newton along z with the tick's c̈ (the swing leg
+        # accelerating up weighs on it too)
+        robot = session.robot
+        pin.centerOfMass(robot.model, scratch, robot.q, robot.v, ci.last_acceleration)
+        mass_times_g_plus_a = weight / GRAVITY * (GRAVITY + scratch.acom[0][2])
+        assert ci.last_wrenches[0, 2] == pytest.approx(mass_times_g_plus_a, rel=1e-3)
     height = session.robot.frame_pose("right_sole").translation[2] - stood.translation[2]
     assert height == pytest.approx(0.03, abs=1e-3)
     ci.get_task("RightFoot").set_pose_reference(stood)

@@ -53,6 +53,7 @@ from cartesio_cli.tasks.contacts import ForceTask
 from cartesio_cli.tasks.dynamics import TorqueLimitsConstraint
 from cartesio_cli.tasks.interaction import InteractionTask
 from cartesio_cli.tasks.limits import JointLimitsConstraint
+from cartesio_cli.tasks.momentum import AngularMomentumTask
 from cartesio_cli.tasks.postural import PosturalTask
 
 __all__ = ["AccelerationController", "BRAKING_TIME"]
@@ -82,10 +83,10 @@ class _AccelerationRows:
                     "base_link",
                 )
             self._frame = task.distal_id
-        elif not isinstance(task, ComTask | PosturalTask):
+        elif not isinstance(task, ComTask | PosturalTask | AngularMomentumTask):
             raise task.spec.error(
                 f"a {task.kind} task is not available at the acceleration level yet "
-                "(Cartesian, Com and Postural are)",
+                "(Cartesian, Com, AngularMomentum and Postural are)",
                 "type",
             )
 
@@ -100,6 +101,8 @@ class _AccelerationRows:
             self.drift[3:] = acc.angular
         elif isinstance(task, ComTask):
             self.drift[:] = robot.data.acom[0]
+        elif isinstance(task, AngularMomentumTask):
+            self.drift[:] = task.drift(v)
         feedforward = task.v_ff
         b = (feedforward - self.previous_ff) / dt  # a_ref
         self.previous_ff[:] = feedforward

@@ -34,6 +34,7 @@ class TaskKind(StrEnum):
 
     CARTESIAN = "Cartesian"
     COM = "Com"
+    ANGULAR_MOMENTUM = "AngularMomentum"
     POSTURAL = "Postural"
     GAZE = "Gaze"
     SUBTASK = "Subtask"
@@ -158,6 +159,7 @@ class TaskType:
 BUILTIN: dict[str, str] = {
     TaskKind.CARTESIAN: "cartesio_cli.tasks.cartesian:TASK_TYPE",
     TaskKind.COM: "cartesio_cli.tasks.com:TASK_TYPE",
+    TaskKind.ANGULAR_MOMENTUM: "cartesio_cli.tasks.momentum:TASK_TYPE",
     TaskKind.POSTURAL: "cartesio_cli.tasks.postural:TASK_TYPE",
     TaskKind.GAZE: "cartesio_cli.tasks.gaze:TASK_TYPE",
     TaskKind.SUBTASK: "cartesio_cli.tasks.subtask:TASK_TYPE",
