@@ -151,6 +151,25 @@ def test_moving_the_centre_of_mass_sideways_moves_the_centre_of_pressure_under_i
     assert loop.stats.statuses == {"ok": 2000}
 
 
+def test_a_step_of_the_centre_of_mass_is_taken_without_whipping_the_body() -> None:
+    """A 2 cm step forward asks the soles for more than their centres of pressure give (the
+    reference filter's 10 m/s²): the robot gets there within a millimetre in 2.5 s, no joint
+    faster than 2 rad/s (strictly above the posture, the torso was whipped to 8 rad/s and the
+    solves failed)."""
+    session = Session.build(STACK)
+    loop = session.loop
+    com = loop.controller.get_task("Com")
+    goal = com.get_position_reference() + np.array([0.02, 0.0, 0.0])
+    com.set_position_reference(goal)
+    fastest = 0.0
+    for _ in range(2500):
+        loop.tick()
+        fastest = max(fastest, float(np.abs(session.robot.v[6:]).max()))
+    assert np.linalg.norm(session.robot.com() - goal) < 1e-3
+    assert fastest < 2.0
+    assert loop.stats.statuses == {"ok": 2500}
+
+
 def test_the_contact_types_name_what_they_need() -> None:
     problem = load_problem(STACK)
     with pytest.raises(CartesioError, match="it needs the 'acceleration' controller") as caught:
