@@ -206,6 +206,26 @@ def test_lambda2_sets_the_derivative_gain_as_in_cartesios_plugin() -> None:
     gains = {r.task.label: (r.kp, r.kd) for r in ctl._rows}
     assert gains["Hand"] == pytest.approx((0.04 / DT**2, 0.3 / DT))
     assert gains["Postural"] == pytest.approx((0.01 / DT**2, 2 * np.sqrt(0.01) / DT))
+    ctl.get_task("Postural").set_lambda(0.04)  # at run time, as on the IK
+    postural = next(r for r in ctl._rows if r.task.label == "Postural")
+    assert (postural.kp, postural.kd) == pytest.approx((0.04 / DT**2, 2 * np.sqrt(0.04) / DT))
+
+
+def test_explicit_kp_and_kd_set_the_gains() -> None:
+    """``kp`` [1/s²] and ``kd`` [1/s] instead of ``lambda`` and ``lambda2``, not with them."""
+    hand = {"type": "Cartesian", "distal_link": "panda_hand_tcp", "kp": 400.0, "kd": 30.0}
+    ctl = AccelerationController(robot("panda"), problem_from_dict(_stack(Hand=hand)), DT)
+    rows = next(r for r in ctl._rows if r.task.label == "Hand")
+    assert (rows.kp, rows.kd) == pytest.approx((400.0, 30.0))
+    alone = {"type": "Cartesian", "distal_link": "panda_hand_tcp", "kp": 100.0}
+    ctl = AccelerationController(robot("panda"), problem_from_dict(_stack(Hand=alone)), DT)
+    rows = next(r for r in ctl._rows if r.task.label == "Hand")
+    assert (rows.kp, rows.kd) == pytest.approx((100.0, 20.0))  # critically damped
+    both = {**hand, "lambda": 0.1}
+    with pytest.raises(CartesioError, match="give 'lambda' or 'kp', not both"):
+        problem_from_dict(_stack(Hand=both))
+    with pytest.raises(CartesioError, match="kd"):
+        problem_from_dict(_stack(Hand={**alone, "kd": -1.0}))
 
 
 def test_a_stack_names_its_controller() -> None:

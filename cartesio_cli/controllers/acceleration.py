@@ -69,9 +69,7 @@ class _AccelerationRows:
 
     def __init__(self, task: Task, robot: RobotModel, dt: float) -> None:
         self.task = task
-        spec = task.spec
-        self.kp = task.lambda_ / dt**2
-        self.kd = spec.lambda2 / dt if spec.lambda2 is not None else 2.0 * math.sqrt(self.kp)
+        self.dt = dt
         self.previous_ff = task.v_ff.copy()
         self.drift = np.zeros(task.full_size)
         self._frame = -1
@@ -89,6 +87,20 @@ class _AccelerationRows:
                 "(Cartesian, Com, AngularMomentum and Postural are)",
                 "type",
             )
+
+    @property
+    def kp(self) -> float:
+        """``K_p``: the stack's ``kp``, else ``lambda / dt²`` (``set_lambda`` changes it)."""
+        spec = self.task.spec
+        return spec.kp if spec.kp is not None else self.task.lambda_ / self.dt**2
+
+    @property
+    def kd(self) -> float:
+        """``K_d``: the stack's ``kd``, else ``lambda2 / dt``, else critically damped."""
+        spec = self.task.spec
+        if spec.kd is not None:
+            return spec.kd
+        return spec.lambda2 / self.dt if spec.lambda2 is not None else 2.0 * math.sqrt(self.kp)
 
     def write(self, v: np.ndarray, dt: float, mass: np.ndarray | None) -> None:
         """This tick's ``b`` into the task's rows (its ``A`` is the velocity IK's); ``mass``

@@ -41,6 +41,10 @@ class TaskSpec:
     lambda_: float = 1.0
     # The acceleration controller's derivative gain times dt (None: critically damped).
     lambda2: float | None = None
+    # The acceleration controller's gains given directly (1/s², 1/s): ``kp`` instead of
+    # ``lambda / dt²``, ``kd`` instead of ``lambda2 / dt``.
+    kp: float | None = None
+    kd: float | None = None
     weight: Weight = 1.0
     indices: list[int] | None = None
     remove_indices: list[int] | None = None

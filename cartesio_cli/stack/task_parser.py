@@ -19,8 +19,8 @@ from cartesio_cli.stack.registry import find_task_type, type_names
 from cartesio_cli.validation import LAMBDA_MAX, MAX_WEIGHT, quote
 
 COMMON_KEYS = {
-    "type", "name", "active", "lambda", "lambda2", "weight", "indices", "remove_indices",
-    "disabled_joints", "enabled_joints", "lib_name",
+    "type", "name", "active", "lambda", "lambda2", "kp", "kd", "weight", "indices",
+    "remove_indices", "disabled_joints", "enabled_joints", "lib_name",
 }  # fmt: skip
 #: Keys CartesI/O plugins use that cartesio accepts and ignores (with a warning).
 KNOWN_FOREIGN_KEYS = {
@@ -30,6 +30,8 @@ KNOWN_FOREIGN_KEYS = {
 IGNORED_KEYS = ("use_inertia", "lib_name")
 #: Largest ``lambda2`` (its derivative gain is ``lambda2 / dt``: at most 2/dt is stable).
 LAMBDA2_MAX = 2.0
+#: Largest explicit gains: ``kp`` [1/s²] and ``kd`` [1/s] (a 10 kHz loop's stable range).
+KP_MAX, KD_MAX = 1e8, 2e4
 
 
 def parse_task(
@@ -109,6 +111,18 @@ def _parse_common(spec: TaskSpec, raw: Mapping[str, Any], rows_are_joints: bool)
         )
     if "lambda2" in raw:  # the acceleration controller's derivative gain (CartesI/O's)
         spec.lambda2 = gain("lambda2", LAMBDA2_MAX, "the derivative gain times the control period")
+    for explicit, scaled, maximum, unit in (
+        ("kp", "lambda", KP_MAX, "1/s²"),
+        ("kd", "lambda2", KD_MAX, "1/s"),
+    ):
+        if explicit in raw:
+            if scaled in raw:
+                raise spec.error(f"give '{scaled}' or '{explicit}', not both", explicit)
+            setattr(
+                spec,
+                explicit,
+                gain(explicit, maximum, f"the acceleration controller's gain [{unit}]"),
+            )
     if "weight" in raw:
         spec.weight = _parse_weight(spec, raw["weight"], rows_are_joints)
     for key in ("indices", "remove_indices"):
