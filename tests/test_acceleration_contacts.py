@@ -170,6 +170,29 @@ def test_a_step_of_the_centre_of_mass_is_taken_without_whipping_the_body() -> No
     assert loop.stats.statuses == {"ok": 2500}
 
 
+def test_a_point_contact_takes_a_force_and_no_moment() -> None:
+    """``point_contacts``: the contact's moment is held at zero (a force at the link's
+    origin); the other contact keeps its moment; a point not among the contacts is named."""
+    raw = yaml.safe_load(STACK.read_text())
+    raw["robot"] = str(ROOT / "robots" / "g1.yaml")
+    raw["Dynamics"]["point_contacts"] = ["right_sole"]
+    raw["constraints"] = [c for c in raw["constraints"] if c not in ("RightCop", "RightTwist")]
+    session = Session.build(problem_from_dict(raw, STACK))
+    loop = session.loop
+    ci = loop.controller
+    assert isinstance(ci, AccelerationController)
+    for _ in range(50):
+        loop.tick()
+        np.testing.assert_array_equal(ci.last_wrenches[1, 3:], np.zeros(3))
+    assert np.abs(ci.last_wrenches[0, 3:]).max() > 0.1  # the left sole holds the balance
+    weight = sum(inertia.mass for inertia in session.robot.model.inertias) * GRAVITY
+    assert ci.last_wrenches[:, 2].sum() == pytest.approx(weight, rel=0.05)
+    assert loop.stats.statuses == {"ok": 50}
+    raw["Dynamics"]["point_contacts"] = ["right_hand"]
+    with pytest.raises(CartesioError, match=r"point_contacts \['right_hand'\] are not among"):
+        Session.build(problem_from_dict(raw, STACK))
+
+
 def test_the_contact_types_name_what_they_need() -> None:
     problem = load_problem(STACK)
     with pytest.raises(CartesioError, match="it needs the 'acceleration' controller") as caught:

@@ -44,6 +44,7 @@ class ContactModel:
     ) -> None:
         self.robot = robot
         self.links = feasibility.contacts
+        self.points = feasibility.points
         self.frames = feasibility.frames
         self.nv = robot.nv
         self.size = robot.nv + WRENCH * len(self.links)
@@ -139,14 +140,17 @@ class ContactModel:
         return np.vstack(rows), np.concatenate(lower), np.concatenate(upper)
 
     def bounds(self, lb: np.ndarray, ub: np.ndarray) -> None:
-        """The wrench bounds (``ForceLimits``; zero for a released contact) into ``lb``/``ub``
-        (size of ``x``)."""
+        """The wrench bounds (``ForceLimits``; no moment at a point contact; zero for a
+        released contact) into ``lb``/``ub`` (size of ``x``)."""
         lb[self.nv :] = -np.inf
         ub[self.nv :] = np.inf
         for limit in self.limits:
             start = self.column(limit.link)
             lb[start : start + WRENCH] = np.maximum(lb[start : start + WRENCH], limit.low)
             ub[start : start + WRENCH] = np.minimum(ub[start : start + WRENCH], limit.high)
+        for link in self.points:  # a force at the link's origin, no moment
+            start = self.column(link) + 3
+            lb[start : start + 3] = ub[start : start + 3] = 0.0
         for link, active in self.active.items():
             if not active:
                 start = self.column(link)

@@ -1,8 +1,9 @@
 """Contact wrenches for the ``acceleration`` controller: CartesI/O's acceleration-plugin types.
 
 ``DynamicFeasibility`` names the contact links; each gets a wrench ``w = [f; τ]`` (6 unknowns,
-world axes, at the link's origin) next to the joint accelerations, and the floating base's
-six rows of the equations of motion become an equality above every level::
+world axes, at the link's origin; its ``point_contacts`` take a force only, ``τ = 0``) next to
+the joint accelerations, and the floating base's six rows of the equations of motion become an
+equality above every level::
 
     M_b q̈ + h_b = Σ J_kbᵀ w_k            (J_k: the link's Jacobian, world-aligned)
 
@@ -91,6 +92,13 @@ class DynamicFeasibilityConstraint(InequalityConstraint):
                 "dynamics: false (force distribution only) is not supported: the controller "
                 "solves for accelerations and wrenches together",
                 "dynamics",
+            )
+        self.points: list[str] = spec.params["point_contacts"]
+        strays = [name for name in self.points if name not in self.contacts]
+        if strays:
+            raise spec.error(
+                f"point_contacts {strays} are not among the contacts {self.contacts}",
+                "point_contacts",
             )
 
 
@@ -239,6 +247,11 @@ DYNAMIC_FEASIBILITY_TYPE = builtin_type(
     Reference.NONE,
     keys={
         "contacts": Key(_links, help="the links in contact, each with a wrench"),
+        "point_contacts": Key(
+            lambda v, k: _links(v, k) if v else [],
+            [],
+            "the contacts that touch at a point (the link's origin): a force, no moment",
+        ),
         "dynamics": Key(rules.boolean, True, "the joint accelerations enter the equations"),
     },
     summary="the floating base's equations of motion with the contact wrenches",
