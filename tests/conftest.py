@@ -13,6 +13,28 @@ from cartesio_cli.robot import RobotConfig, RobotModel
 from cartesio_cli.stack import problem_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def panda_impedance_stack(stiffness: float) -> dict[str, Any]:
+    """A Panda hand held by a spring (``Interaction``, ``stiffness`` N/m) on the acceleration
+    controller, a soft posture below, in free space."""
+    return {
+        "robot": str(ROOT / "robots" / "panda.yaml"),
+        "controller": "acceleration",
+        "stack": [["Hand"], ["Postural"]],
+        "constraints": ["JointLimits", "VelocityLimits"],
+        "Hand": {
+            "type": "Interaction",
+            "distal_link": "panda_hand_tcp",
+            "stiffness": [stiffness] * 3 + [40.0] * 3,
+            "damping": [60.0] * 3 + [4.0] * 3,
+        },
+        "Postural": {"type": "Postural", "lambda": 0.001},
+        "JointLimits": {"type": "JointLimits"},
+        "VelocityLimits": {"type": "VelocityLimits"},
+    }
+
+
 # G1's feet for the stabilizer: the ankle links with their F/T sensors, the sole below them
 G1_FEET = [
     {"link": "left_ankle_roll_link", "sole_depth": 0.035},

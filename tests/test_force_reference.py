@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, panda_impedance_stack
 
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.runtime.client import CartesianClient, LocalTransport
@@ -22,29 +22,16 @@ STIFFNESS = 400.0  # N/m
 G1_TORQUE = ROOT / "stacks" / "g1_torque.yaml"
 
 
-def _panda_impedance() -> dict[str, Any]:
-    """A Panda hand held by a spring on the acceleration controller, in free space."""
-    return {
-        "robot": str(ROOT / "robots" / "panda.yaml"),
-        "controller": "acceleration",
-        "stack": [["Hand"], ["Postural"]],
-        "constraints": ["JointLimits", "VelocityLimits"],
-        "Hand": {
-            "type": "Interaction",
-            "distal_link": "panda_hand_tcp",
-            "stiffness": [STIFFNESS] * 3 + [40.0] * 3,
-            "damping": [60.0] * 3 + [4.0] * 3,
-        },
-        "Postural": {"type": "Postural", "lambda": 0.001},
-        "JointLimits": {"type": "JointLimits"},
-        "VelocityLimits": {"type": "VelocityLimits"},
-    }
+def _impedance_session() -> Session:
+    return Session.build(problem_from_dict(panda_impedance_stack(STIFFNESS), ROOT / "t.yaml"))
 
 
 def test_a_force_reference_in_free_space_moves_the_hand_by_f_over_k() -> None:
     """Nothing to push against: the spring balances the commanded force, the hand settles
     ``F / K`` along it, and back on its reference when the force is taken away."""
-    session = Session.build(problem_from_dict(_panda_impedance(), ROOT / "stacks" / "t.yaml"))
+    session = Session.build(
+        problem_from_dict(panda_impedance_stack(STIFFNESS), ROOT / "stacks" / "t.yaml")
+    )
     loop = session.loop
     hand = loop.controller.get_task("Hand")
     start = hand.get_current_pose().translation.copy()
@@ -71,7 +58,9 @@ def test_a_force_reference_in_free_space_moves_the_hand_by_f_over_k() -> None:
     ],
 )
 def test_a_malformed_force_reference_is_refused_naming_it(wrench: Any, match: str) -> None:
-    session = Session.build(problem_from_dict(_panda_impedance(), ROOT / "stacks" / "t.yaml"))
+    session = Session.build(
+        problem_from_dict(panda_impedance_stack(STIFFNESS), ROOT / "stacks" / "t.yaml")
+    )
     hand = session.loop.controller.get_task("Hand")
     with pytest.raises(CartesioError, match=match):
         hand.set_force_reference(wrench)
@@ -82,7 +71,9 @@ def test_a_malformed_force_reference_is_refused_naming_it(wrench: Any, match: st
 
 
 def test_a_task_without_a_force_reference_says_so() -> None:
-    session = Session.build(problem_from_dict(_panda_impedance(), ROOT / "stacks" / "t.yaml"))
+    session = Session.build(
+        problem_from_dict(panda_impedance_stack(STIFFNESS), ROOT / "stacks" / "t.yaml")
+    )
     loop = session.loop
     future = loop.commands.submit(Command("set_force_reference", "Postural", {"wrench": [0] * 6}))
     loop.tick()
@@ -92,7 +83,9 @@ def test_a_task_without_a_force_reference_says_so() -> None:
 
 
 def test_a_threaded_loops_client_sets_and_reads_the_force_reference() -> None:
-    session = Session.build(problem_from_dict(_panda_impedance(), ROOT / "stacks" / "t.yaml"))
+    session = Session.build(
+        problem_from_dict(panda_impedance_stack(STIFFNESS), ROOT / "stacks" / "t.yaml")
+    )
     runner = RealtimeRunner(session.loop)
     runner.start()
     try:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import panda_impedance_stack
 from ros_harness import (  # first: it skips this module where ROS 2 is missing
     Topic,
     connected,
@@ -32,21 +32,7 @@ from cartesio_cli.ros import RosClient
 
 DOMAIN_ID = 101 + os.getpid() % 100
 STIFFNESS = 400.0  # N/m
-STACK = {
-    "robot": str(ROOT / "robots" / "panda.yaml"),
-    "controller": "acceleration",
-    "stack": [["Hand"], ["Postural"]],
-    "constraints": ["JointLimits", "VelocityLimits"],
-    "Hand": {
-        "type": "Interaction",
-        "distal_link": "panda_hand_tcp",
-        "stiffness": [STIFFNESS] * 3 + [40.0] * 3,
-        "damping": [60.0] * 3 + [4.0] * 3,
-    },
-    "Postural": {"type": "Postural", "lambda": 0.001},
-    "JointLimits": {"type": "JointLimits"},
-    "VelocityLimits": {"type": "VelocityLimits"},
-}
+STACK = panda_impedance_stack(STIFFNESS)
 
 
 @pytest.fixture(scope="module")

@@ -25,6 +25,7 @@ from cartesio_cli.tasks.contacts import (
     ForceTask,
     FrictionConeConstraint,
     NormalTorqueConstraint,
+    SoleItem,
 )
 from cartesio_cli.tasks.dynamics import TorqueLimitsConstraint
 
@@ -121,7 +122,7 @@ class ContactModel:
             start = self.column(cone.link)
             C[:, start : start + 3] = cone.rows(oMf[cone.frame].rotation)
             rows.append(C)
-        sole_items: list[CopConstraint | NormalTorqueConstraint] = [*self.cops, *self.twists]
+        sole_items: list[SoleItem] = [*self.cops, *self.twists]
         for item in sole_items:
             C = np.zeros((item.ROWS, self.size))
             start = self.column(item.link)

@@ -124,19 +124,31 @@ class FrictionConeConstraint(ContactItem, InequalityConstraint):
         return cone @ rotation.T if self.local else cone
 
 
-class CopConstraint(ContactItem, InequalityConstraint):
-    """A sole's centre of pressure in ``x_limits × y_limits`` (the link's axes, at its
-    origin): ``x_l f_z <= −τ_y <= x_u f_z`` and ``y_l f_z <= τ_x <= y_u f_z``."""
+class SoleItem(ContactItem, InequalityConstraint):
+    """What the sole's rows share: the link and its rectangle ``x_limits × y_limits`` (the
+    link's axes, m); ``rows(rotation)`` (``ROWS`` × 6) with ``C w <= 0`` for the world
+    wrench ``w``."""
 
-    kind = TaskKind.COP
     dynamics_level = True
-    ROWS = 4
+    ROWS: ClassVar[int]
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
         self._link(spec, robot)
         self.x_limits: tuple[float, float] = spec.params["x_limits"]
         self.y_limits: tuple[float, float] = spec.params["y_limits"]
+
+    def rows(self, rotation: np.ndarray) -> np.ndarray:
+        """The rows on the world wrench, for the link's ``rotation``."""
+        raise NotImplementedError
+
+
+class CopConstraint(SoleItem):
+    """A sole's centre of pressure in ``x_limits × y_limits`` (the link's axes, at its
+    origin): ``x_l f_z <= −τ_y <= x_u f_z`` and ``y_l f_z <= τ_x <= y_u f_z``."""
+
+    kind = TaskKind.COP
+    ROWS = 4
 
     def rows(self, rotation: np.ndarray) -> np.ndarray:
         """``C`` (4 × 6) with ``C w <= 0`` for the world wrench ``w``."""
@@ -156,7 +168,7 @@ def _to_local(rotation: np.ndarray) -> np.ndarray:
     return rotate
 
 
-class NormalTorqueConstraint(ContactItem, InequalityConstraint):
+class NormalTorqueConstraint(SoleItem):
     """The moment about a sole's normal within what friction at the corners of its
     rectangle holds (CartesI/O's ``NormalTorque``; the rectangle's contact wrench cone,
     Caron, Pham and Nakamura, ICRA 2015). About the rectangle's centre, with half sizes
@@ -170,14 +182,10 @@ class NormalTorqueConstraint(ContactItem, InequalityConstraint):
     """
 
     kind = TaskKind.NORMAL_TORQUE
-    dynamics_level = True
     ROWS = 8
 
     def __init__(self, spec: TaskSpec, robot: RobotModel) -> None:
         super().__init__(spec, robot)
-        self._link(spec, robot)
-        self.x_limits: tuple[float, float] = spec.params["x_limits"]
-        self.y_limits: tuple[float, float] = spec.params["y_limits"]
         self.friction: float = spec.params["friction_coeff"]
 
     def rows(self, rotation: np.ndarray) -> np.ndarray:
@@ -266,23 +274,22 @@ FRICTION_CONE_TYPE = builtin_type(
     },
     summary="a contact force within its linearised friction cone",
 )
+_SOLE = {
+    "link": _LINK,
+    "x_limits": Key(_interval, help="the sole's extent along the link's x [m]"),
+    "y_limits": Key(_interval, help="the sole's extent along the link's y [m]"),
+}
 COP_TYPE = builtin_type(
     CopConstraint,
     Reference.NONE,
-    keys={
-        "link": _LINK,
-        "x_limits": Key(_interval, help="the sole's extent along the link's x [m]"),
-        "y_limits": Key(_interval, help="the sole's extent along the link's y [m]"),
-    },
+    keys=_SOLE,
     summary="a flat foot's centre of pressure within its sole",
 )
 NORMAL_TORQUE_TYPE = builtin_type(
     NormalTorqueConstraint,
     Reference.NONE,
     keys={
-        "link": _LINK,
-        "x_limits": Key(_interval, help="the sole's extent along the link's x [m]"),
-        "y_limits": Key(_interval, help="the sole's extent along the link's y [m]"),
+        **_SOLE,
         "friction_coeff": Key(lambda v, k: rules.positive(v, k, 10.0), help="friction μ"),
     },
     summary="a flat foot's twist about its normal within what friction holds",
