@@ -29,11 +29,13 @@ SOLE_X, SOLE_Y = (-0.05, 0.12), (-0.025, 0.025)  # the stack's CoP limits
 
 def _check_contacts(ci: AccelerationController, tol: float = 1e-6) -> None:
     """Every wrench in its friction pyramid and its CoP in its sole, every torque within its
-    effort, the base's rows of ``τ`` zero (the equations of motion hold)."""
+    effort, the base's rows of ``τ`` zero (the equations of motion hold). ``tol`` is relative
+    to the robot's weight (the solvers see the wrenches in units of it)."""
     robot = ci.robot
     contacts = ci.contacts
     assert contacts is not None
     effort = np.asarray(robot.model.effortLimit)
+    tol *= sum(inertia.mass for inertia in robot.model.inertias) * GRAVITY
     for frame, wrench in zip(contacts.frames, ci.last_wrenches, strict=True):
         rotation = robot.data.oMf[frame].rotation
         f, tau = rotation.T @ wrench[:3], rotation.T @ wrench[3:]
@@ -220,7 +222,7 @@ def test_g1_stands_10_s_on_torques_and_takes_the_stabilizer_tests_push() -> None
     start = sim.base_pose()
     for _ in range(10_000):
         loop.tick()
-        _check_contacts(ci, tol=1e-5)
+        _check_contacts(ci)
     pose = sim.base_pose()
     assert np.linalg.norm(pose.translation - start.translation) < 0.01
     assert math.degrees(math.acos(min(1.0, pose.rotation[2, 2]))) < 1.0
@@ -230,7 +232,7 @@ def test_g1_stands_10_s_on_torques_and_takes_the_stabilizer_tests_push() -> None
     for k in range(2000):
         sim.data.xfrc_applied[pelvis, :3] = [0.0, 80.0, 0.0] if k < 100 else 0.0
         loop.tick()
-        _check_contacts(ci, tol=1e-5)
+        _check_contacts(ci)
         tilt = max(tilt, math.degrees(math.acos(min(1.0, sim.base_pose().rotation[2, 2]))))
         excursion = max(excursion, measure(sim.read(), session.robot)[0][1] - rest)
     print(f"80 N push: peak CoP excursion {excursion * 1e3:.1f} mm, worst tilt {tilt:.2f} deg")
@@ -315,7 +317,7 @@ def test_a_released_contact_takes_no_wrench_and_its_foot_moves() -> None:
 @pytest.mark.slow
 def test_g1_lifts_a_foot_on_torques_and_puts_it_down() -> None:
     """MuJoCo, torque motors, closed loop: the weight over the left sole, the right sole
-    released, its foot lifted 3 cm (5 cm inwards, under the hip) and put down again, the
+    released, its foot lifted 3 cm (5 cm inwards, under the hip) and put down there, the
     contact made again and the weight spread back: the foot really leaves the floor (MuJoCo
     has no contact on it), the robot stays upright, every tick within the cones, soles and
     efforts."""
@@ -330,7 +332,7 @@ def test_g1_lifts_a_foot_on_torques_and_puts_it_down() -> None:
         nonlocal tilt
         for _ in range(ticks):
             loop.tick()
-            _check_contacts(ci, tol=1e-5)
+            _check_contacts(ci)
             tilt = max(tilt, math.degrees(math.acos(min(1.0, sim.base_pose().rotation[2, 2]))))
 
     start = _shift_over_the_left_sole(session)
@@ -340,10 +342,15 @@ def test_g1_lifts_a_foot_on_torques_and_puts_it_down() -> None:
     lifted = session.robot.frame_pose("right_sole").translation - stood.translation
     assert lifted[2] > 0.025 and abs(lifted[1] - 0.05) < 0.01, lifted
     assert "right_ankle_roll_link" not in sim.contact_bodies()  # in the air
-    ci.get_task("RightFoot").set_pose_reference(stood)
+    foot = ci.get_task("RightFoot")
+    # down where it is, under the hip (back out, the ankle's roll would reach its limit), to
+    # 3 mm above the floor; then a contact again, the foot held only by damping, and down
+    placed = pin.SE3(stood.rotation, stood.translation + [0.0, 0.05, 0.0])
+    foot.set_pose_reference(pin.SE3(placed.rotation, placed.translation + [0.0, 0.0, 0.003]))
     run(2000)
     ci.set_contact("right_sole", True)
-    ci.get_task("RightFoot").set_lambda(1e-6)
+    foot.set_lambda(1e-6)
+    foot.set_pose_reference(placed)
     ci.get_task("Com").set_position_reference(start)
     run(3000)
     assert "right_ankle_roll_link" in sim.contact_bodies()
