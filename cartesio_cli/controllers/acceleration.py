@@ -16,19 +16,23 @@ the next velocity ``v + q̈ dt`` become bounds on ``q̈``, so joint positions an
 stay within their limits exactly as with the velocity IK; ``TorqueLimits`` adds the rows
 ``|M q̈ + h| <= τ̄``.
 
-Out of each tick: ``q̈``, the joint torques ``τ = M q̈ + h`` (:attr:`last_torque`, RNEA) and,
+Out of each tick: ``q̈``, the joint torques ``τ = M q̈ + h − Σ Jᵀ w`` (:attr:`last_torque`,
+RNEA), the contact wrenches ``w`` (:attr:`last_wrenches`) and,
 as the solution every face reads, the next velocity ``v + q̈ dt`` — so the control loop's
 integration, the kinematic backend, recordings and replay are those of the velocity IK, and
 ``load_controller`` swaps ``ik`` ↔ ``acceleration`` without a jump (the new controller starts
 from the loop's velocity). On MuJoCo the torques drive the joints' motors.
 
-An ``Interaction`` task (Cartesian impedance) takes ``Λ⁻¹ (K e + D (v_ref − J v))`` instead
-of the PD term, ``Λ⁻¹ = J M⁻¹ Jᵀ``: the link then yields to an external force ``F`` by
-``F / K`` (:mod:`cartesio_cli.tasks.interaction`).
+An ``Interaction`` task (Cartesian impedance) takes ``Λ⁻¹ (K e + D (v_ref − J v) + F_ref)``
+instead of the PD term, ``Λ⁻¹ = J M⁻¹ Jᵀ``: the link then yields to an external force ``F``
+by ``F / K`` and presses what it touches with its force reference
+(:mod:`cartesio_cli.tasks.interaction`).
 
-This release covers fixed-base robots without contacts: Cartesian and Interaction tasks in the
-world (or the fixed root link), Com and Postural tasks. Contact wrenches (``Force``,
-``FrictionCone``, ``DynamicFeasibility``) are the next step; a stack that needs them gets an
+With ``DynamicFeasibility`` the unknown also holds one wrench per contact and the floating
+base's equations of motion lead the hierarchy (:mod:`.contact_model`); the QPs see the
+wrenches in units of the robot's weight. Contacts are released and made again at run time
+(:meth:`AccelerationController.set_contact`). Tasks: Cartesian and Interaction in the world
+(or the fixed root link), Com, AngularMomentum, Postural and Force; another type gets an
 error naming it.
 """
 
