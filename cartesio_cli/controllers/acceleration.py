@@ -173,7 +173,7 @@ class AccelerationController(IkController):
         # robot (hundreds of newtons) more than on an acceleration: the QPs see the wrenches
         # in units of the robot's weight (standing, its soles' z rows otherwise missed their
         # zero acceleration by 1.3 mm/s²).
-        mass = sum(inertia.mass for inertia in robot.model.inertias)
+        mass = pin.computeTotalMass(robot.model)
         weight = max(1.0, mass * float(np.linalg.norm(robot.model.gravity.linear)))
         self._unknown_scale = np.ones(self.size)
         self._unknown_scale[robot.nv :] = weight

@@ -64,11 +64,7 @@ class ContactModel:
         ]
         for item in linked:
             if item.link not in self.links:
-                raise item.spec.error(
-                    f"'{item.link}' is not a contact of DynamicFeasibility "
-                    f"(contacts: {', '.join(self.links)})",
-                    "link",
-                )
+                raise item.spec.error(self._not_a_contact(item.link), "link")
         if self.torque is not None:
             named = self.torque.spec.params["contacts"]
             if named and set(named) != set(self.links):
@@ -84,11 +80,14 @@ class ContactModel:
         tick: move the load off it first, the foot or hand is then free to move)."""
         if link not in self.active:
             raise CartesioError(
-                f"'{link}' is not a contact of DynamicFeasibility "
-                f"(contacts: {', '.join(self.links)})",
-                suggestions=close_matches(link, self.links),
+                self._not_a_contact(link), suggestions=close_matches(link, self.links)
             )
         self.active[link] = bool(active)
+
+    def _not_a_contact(self, link: str) -> str:
+        return (
+            f"'{link}' is not a contact of DynamicFeasibility (contacts: {', '.join(self.links)})"
+        )
 
     def column(self, link: str) -> int:
         """Where the wrench of ``link`` starts in ``x``."""
@@ -175,8 +174,8 @@ class ContactModel:
         for k, wrench in enumerate(self.wrenches(x)):
             tau = tau - self.jacobians[k].T @ wrench
         for task in self.forces:
-            start = self.column(task.link) - self.nv
-            task.wrench[:] = x[self.nv + start : self.nv + start + WRENCH]
+            start = self.column(task.link)
+            task.wrench[:] = x[start : start + WRENCH]
         return tau
 
 

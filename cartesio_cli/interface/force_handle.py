@@ -4,19 +4,25 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any, cast
 
 import numpy as np
 
 from cartesio_cli import validation as rules
 from cartesio_cli.interface.reference_handles import CartesianHandle
-from cartesio_cli.interface.task_handle import TaskHandle
+from cartesio_cli.interface.task_handle import HandleHost, TaskHandle
 from cartesio_cli.tasks.references import ForceReferenced
 
 WRENCH = 6
 
 
 class ForceReferenceMixin(TaskHandle):
-    """``set_force_reference`` / ``get_force_reference`` on a task with ``force_reference``."""
+    """``set_force_reference`` / ``get_force_reference`` on a task with ``force_reference``
+    (:func:`~cartesio_cli.interface.handles.make_handle` checks the task class)."""
+
+    def __init__(self, ci: HandleHost, task: Any) -> None:
+        super().__init__(ci, task)
+        self._wrench_task = cast(ForceReferenced, task)
 
     def set_force_reference(self, wrench: Sequence[float]) -> None:
         """``[f_x f_y f_z τ_x τ_y τ_z]`` (N, N·m, world axes): for ``Interaction`` the wrench
@@ -31,12 +37,6 @@ class ForceReferenceMixin(TaskHandle):
     def write_force_row(self, out: np.ndarray) -> None:
         """The force reference into ``out`` (a snapshot row's block, each tick)."""
         out[:] = self._wrench_task.force_reference
-
-    @property
-    def _wrench_task(self) -> ForceReferenced:
-        task = self.task
-        assert isinstance(task, ForceReferenced)
-        return task
 
 
 class ImpedanceHandle(ForceReferenceMixin, CartesianHandle):
