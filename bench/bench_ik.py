@@ -682,9 +682,10 @@ def time_stacks(ticks: int) -> list[dict[str, Any]]:
     for path in sorted((ROOT / "stacks").glob("*.yaml")):
         session = Session.build(load_problem(path))
         loop = session.loop
-        controller = STACK_CONTROLLERS.get(path.stem, "ik")
-        if controller != "ik":
+        controller = STACK_CONTROLLERS.get(path.stem)
+        if controller is not None:
             loop.load_controller(controller)
+        controller = loop.controller.name  # the stack's own (``controller:``) otherwise
         for _ in range(300):
             loop.tick()
         times = np.empty(ticks)

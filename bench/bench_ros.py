@@ -22,7 +22,8 @@ rest either way), ``record`` (the flood, with the control process recording the 
 bag) and ``web`` (the recording flood, plus the 3-D page served by a process of its own
 attached to the control process, as ``cartesio run --web`` serves it, and open in a headless
 Chromium for the whole scenario: :mod:`web_peer`; skipped without Chromium); and, as the
-machine's baseline, the control process alone for 10 s (no client at all).
+machine's baseline, the control process alone for 10 s (no client at all), measured before
+every scenario: the jitter ratios are to the median of those windows.
 The other machine baseline, ``dds_floor`` (:mod:`dds_floor`), is the floor of one ROS 2 hop
 on this host: two fresh rclpy processes on events executors (as the bridge's reference
 topics) ping-pong a PoseStamped at 200 Hz, one way being half the round trip (run even when
@@ -200,9 +201,7 @@ class Probe:
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
-                for seq, item in self._solutions:
-                    if seq <= after:
-                        continue
+                for seq, item in self._newer_than(after):
                     if condition(item):
                         return seq, item
                     after = seq
@@ -210,6 +209,16 @@ class Probe:
                 if remaining <= 0:
                     return None
                 self._cond.wait(remaining)
+
+    def _newer_than(self, after: int) -> list[tuple[int, tuple[float, float, float]]]:
+        """The kept solutions numbered above ``after``, oldest first (from the newest end:
+        scanning all 5000 at every wake-up made the probe the busiest process here)."""
+        newer = []
+        for seq, item in reversed(self._solutions):
+            if seq <= after:
+                break
+            newer.append((seq, item))
+        return newer[::-1]
 
     def wait_rest(self, timeout: float = 5.0) -> bool:
         """Until 20 consecutive solutions are at rest."""
@@ -522,12 +531,20 @@ def main() -> None:
         if not Path(CHROMIUM).exists() and any(s[0] == "web" for s in scenarios):
             print(f"skipping web: no Chromium at {CHROMIUM}", file=sys.stderr, flush=True)
             scenarios = [s for s in scenarios if s[0] != "web"]
+        baselines = [results["baseline"]]
         for name, rate, options in scenarios:
+            if name != scenarios[0][0]:  # the first follows the opening baseline
+                print(f"baseline before {name}...", file=sys.stderr, flush=True)
+                baselines.append(bare(10.0, folder, rt))
             print(f"scenario {name}...", file=sys.stderr, flush=True)
             results[name] = scenario(
                 name, args.samples, rate, folder, args.flood, options, web=name == "web"
             )
-        base = results["baseline"]["jitter_rms_ms"]
+        # This VM's own jitter moves by 2-3x between 10 s windows: the ratios are to the
+        # median of the loop alone measured before every scenario, all listed.
+        results["baselines_jitter_rms_ms"] = [b["jitter_rms_ms"] for b in baselines]
+        base = float(np.median(results["baselines_jitter_rms_ms"]))
+        results["baseline_jitter_rms_ms"] = round(base, 4)
         # During the probe's steps (the bridge's heartbeat: its last 10,000 ticks), and over
         # the control process's whole life (bridge start-up and discovery included).
         results["jitter_ratio_to_baseline"] = {

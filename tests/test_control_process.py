@@ -22,7 +22,7 @@ from conftest import PANDA_HAND_STACK
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.realtime.launch import CoreOptions, CoreProcess
 from cartesio_cli.realtime.remote import CoreClient
-from cartesio_cli.runtime.commands import Command
+from cartesio_cli.runtime.commands import Command, pose_to_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -117,6 +117,33 @@ STREAMER = textwrap.dedent(
         time.sleep(0.0002)
     """
 )
+
+
+def test_each_tick_s_solution_reaches_the_sinks_and_snapshots_only_the_ticks_wanted(
+    core: CoreProcess,
+) -> None:
+    with CoreClient(core.name, "observer") as client:
+        solutions: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        sink = lambda tick, q, v: solutions.__setitem__(tick, (q.copy(), v.copy()))  # noqa: E731
+        client.add_solution_sink(sink)
+        every_tenth = client.subscribe(wants=lambda tick: tick % 10 == 0)
+        target = client.latest.tasks["Hand"].pose.copy()
+        target.translation[2] -= 0.05  # a motion: the solutions differ tick to tick
+        client.submit(Command("set_pose_reference", "Hand", {"pose": pose_to_dict(target)}))
+        time.sleep(0.5)
+        client.remove_solution_sink(sink)
+        client.unsubscribe(every_tenth)
+        snapshots = []
+        while not every_tenth.empty():
+            snapshots.append(every_tenth.get_nowait())
+    assert len(snapshots) >= 20 and all(s.tick % 10 == 0 for s in snapshots)
+    moving = [s for s in snapshots if np.abs(s.v).max() > 1e-3]
+    assert moving, "the arm never moved"
+    for snapshot in snapshots:  # a sink's solution is its tick's row, to the bit
+        q, v = solutions[snapshot.tick]
+        assert np.array_equal(q, snapshot.q) and np.array_equal(v, snapshot.v)
+    ticks = sorted(solutions)
+    assert len(ticks) > 0.9 * (ticks[-1] - ticks[0] + 1)  # (almost) every tick, not a sample
 
 
 def test_a_killed_client_neither_stops_nor_slows_the_loop_and_its_stream_expires(

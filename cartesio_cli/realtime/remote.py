@@ -2,12 +2,16 @@
 RealtimeRunner`'s) over shared memory, so the ROS bridge, the REPL or a recorder run the same
 code whether the loop is a thread of theirs or another process.
 
-One reader thread follows the broadcast ring: it decodes each snapshot row into a
-:class:`~cartesio_cli.runtime.snapshot.Snapshot` (for :attr:`CoreClient.latest`, the
-subscribers and :meth:`CoreClient.wait_for_tick`), completes the futures of this client's
-commands from their replies, and watches the socket: the loop sends a byte on it after each
-tick (the reader sleeps in ``recv`` until then: no polling), and when the control process
-ends, for any reason, the socket closes and :attr:`CoreClient.error` says so at once.
+One reader thread follows the broadcast ring. It keeps each tick's row as it came and hands
+the joint solution straight to the solution sinks (the ROS bridge publishes it from there);
+a row becomes a :class:`~cartesio_cli.runtime.snapshot.Snapshot` only when someone asks:
+:attr:`CoreClient.latest` (decoded once per row, on first use) and the subscribers whose
+``wants(tick)`` says so. Decoding every row at 1 kHz cost the bridge more than everything
+else it does, and delayed the solution behind it. The reader also completes the futures of
+this client's commands from their replies, and watches the socket: the loop sends a byte on
+it after each tick (the reader sleeps in ``recv`` until then: no polling), and when the
+control process ends, for any reason, the socket closes and :attr:`CoreClient.error` says so
+at once.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from cartesio_cli.errors import CartesioError
 from cartesio_cli.realtime import protocol
 from cartesio_cli.realtime.protocol import STATUS
@@ -38,6 +44,10 @@ if TYPE_CHECKING:
     from cartesio_cli.robot.model import RobotModel
 
 LIVENESS_CHECK = 0.02  # s the reader waits for a tick's signal before it looks again
+
+#: ``sink(tick, q, v)``: a tick's joint solution, called on the reader thread (must not block;
+#: the arrays are the row's own, never reused).
+SolutionSink = Callable[[int, np.ndarray, np.ndarray], None]
 
 
 @dataclass(frozen=True)
@@ -117,7 +127,10 @@ class CoreClient:
         self.source = source
         self.frames: tuple[str, ...] = ()
         self.error: BaseException | None = None
-        self.latest: Snapshot | None = None
+        self._row: np.ndarray | None = None  # the newest tick's row, as it came
+        self._row_tick = -1
+        self._decoded: Snapshot | None = None  # the newest row decoded (on first use)
+        self._decode_lock = threading.Lock()
         self._queue = ByteQueue.create()
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._sock.settimeout(timeout)
@@ -147,8 +160,8 @@ class CoreClient:
         self._pending: dict[int, Future[Any]] = {}
         self._lock = threading.Lock()
         self._published = threading.Condition()
-        self._subscribers: list[queue.Queue[Snapshot]] = []
-        self._sinks: list[Callable[[Snapshot], None]] = []
+        self._subscribers: list[tuple[queue.Queue[Snapshot], Callable[[int], bool] | None]] = []
+        self._solution_sinks: list[SolutionSink] = []
         self._stop = threading.Event()
         self._last_row = -2
         self._thread = threading.Thread(
@@ -210,31 +223,43 @@ class CoreClient:
                 )
         return future
 
-    def subscribe(self, maxsize: int = 10_000) -> queue.Queue[Snapshot]:
-        """A queue that receives every snapshot (dropping when full)."""
+    @property
+    def latest(self) -> Snapshot | None:
+        """The newest tick's snapshot (decoded from its row on first use, then kept)."""
+        return self._decode_newest()
+
+    def subscribe(
+        self, maxsize: int = 10_000, wants: Callable[[int], bool] | None = None
+    ) -> queue.Queue[Snapshot]:
+        """A queue that receives the snapshot of every tick, or of the ticks ``wants(tick)``
+        is true for (called on the reader thread: keep it cheap); dropping when full."""
         q: queue.Queue[Snapshot] = queue.Queue(maxsize)
-        self._subscribers.append(q)
+        self._subscribers = [*self._subscribers, (q, wants)]  # the reader iterates a copy
         return q
 
     def unsubscribe(self, q: queue.Queue[Snapshot]) -> None:
         """Stop delivering to ``q``."""
-        if q in self._subscribers:
-            self._subscribers.remove(q)
+        self._subscribers = [s for s in self._subscribers if s[0] is not q]
 
-    def add_sink(self, sink: Callable[[Snapshot], None]) -> None:
-        """Call ``sink(snapshot)`` on the reader thread for every snapshot."""
-        self._sinks.append(sink)
+    def add_solution_sink(self, sink: SolutionSink) -> None:
+        """Call ``sink(tick, q, v)`` on the reader thread for every tick, as soon as its row
+        arrives (before any snapshot is decoded)."""
+        self._solution_sinks = [*self._solution_sinks, sink]
+
+    def remove_solution_sink(self, sink: SolutionSink) -> None:
+        """Stop calling ``sink``."""
+        self._solution_sinks = [s for s in self._solution_sinks if s != sink]
 
     def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
         """Block until a snapshot of tick >= ``tick`` arrives; None on timeout or loop end."""
         deadline = time.monotonic() + timeout
         with self._published:
-            while self.latest is None or self.latest.tick < tick:
+            while self._row_tick < tick:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0 or self.error is not None:
                     return None
                 self._published.wait(remaining)
-            return self.latest
+        return self.latest
 
     def close(self) -> None:
         """Leave: stop the reader, close the socket (the loop drops this client)."""
@@ -279,21 +304,35 @@ class CoreClient:
         if not data:
             raise ConnectionError(f"control process '{self.name}' (pid {self.pid}) ended")
 
-    def _on_row(self, index: int, row: Any) -> None:
-        snapshot = self._decoder.decode(row)
+    def _on_row(self, index: int, row: np.ndarray) -> None:
+        tick, q, v = self._decoder.solution(row)
+        for solution_sink in self._solution_sinks:
+            solution_sink(tick, q, v)
         if index != self._last_row + 1:
             self.timing.gap()  # a lost row: no period across it
         self._last_row = index
-        self.timing.record(snapshot.started or 0.0, snapshot.compute_time, 0.0)
+        started, compute = self._decoder.timing(row)
+        self.timing.record(started, compute, 0.0)
         self.timing.overruns = self.status("overruns")
+        with self._decode_lock:
+            self._row, self._decoded = row, None
         with self._published:
-            self.latest = snapshot
+            self._row_tick = tick
             self._published.notify_all()
-        for q in self._subscribers:
-            with contextlib.suppress(queue.Full):  # a slow subscriber loses, never stalls
-                q.put_nowait(snapshot)
-        for sink in self._sinks:
-            sink(snapshot)
+        snapshot = None
+        for subscriber, wants in self._subscribers:
+            if wants is None or wants(tick):
+                snapshot = snapshot or self._decode_newest()
+                if snapshot is None:
+                    return
+                with contextlib.suppress(queue.Full):  # a slow subscriber loses, never stalls
+                    subscriber.put_nowait(snapshot)
+
+    def _decode_newest(self) -> Snapshot | None:
+        with self._decode_lock:
+            if self._decoded is None and self._row is not None:
+                self._decoded = self._decoder.decode(self._row)
+            return self._decoded
 
     def _on_event(self, data: bytes) -> None:
         message = json.loads(data)
@@ -312,6 +351,7 @@ class CoreClient:
         elif kind == "string":
             self._strings[int(message["code"])] = str(message["text"])
         elif kind == "layout":
+            self._decode_newest()  # the row before the change, with its own layout
             self._decoder.layout = Layout.from_dict(message["layout"])
         elif kind == "fault":
             self.loop.last_fault = str(message.get("text", ""))

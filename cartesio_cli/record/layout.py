@@ -376,6 +376,17 @@ class RowDecoder:
     def _text(self, code: float) -> str:
         return self.strings.get(int(code), "?")
 
+    def solution(self, row: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+        """A row's tick and joint solution ``(tick, q, v)``, without decoding the rest (the
+        arrays are views of ``row``)."""
+        o, nq, nv = self.layout.q_offset, self.layout.nq, self.layout.nv
+        return int(row[0]), row[o : o + nq], row[o + nq : o + nq + nv]
+
+    @staticmethod
+    def timing(row: np.ndarray) -> tuple[float, float]:
+        """When a row's tick started (``perf_counter``) and its compute time, in seconds."""
+        return float(row[3]), float(row[2])
+
     def decode(self, row: np.ndarray) -> Snapshot:
         """The snapshot a row holds (arrays are copies: the row may be reused)."""
         lay, text = self.layout, self._text
@@ -413,22 +424,24 @@ class RowDecoder:
                 posture_reference=posture,
                 force_reference=force,
             )
+        tick, q, v = self.solution(row)
+        started, compute = self.timing(row)
         return Snapshot(
-            tick=int(row[0]),
+            tick=tick,
             time=float(row[1]),
             controller=text(row[4]),
-            q=row[o : o + nq].copy(),
-            v=row[o + nq : o + nq + nv].copy(),
+            q=q.copy(),
+            v=v.copy(),
             joint_names=self.joint_names,
             com=row[o + nq + nv : o + nq + nv + 3].copy(),
             tasks=tasks,
             solver_status=text(row[5]),
-            compute_time=float(row[2]),
+            compute_time=compute,
             frames={
                 name: pin.XYZQUATToSE3(row[f : f + 7])
                 for name, f in zip(
                     lay.frames, range(lay.frames_offset, lay.sim_offset, 7), strict=True
                 )
             },
-            started=float(row[3]),
+            started=started,
         )

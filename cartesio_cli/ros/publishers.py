@@ -5,6 +5,12 @@ Rates are in ticks of the control loop: ``solution`` at ``publish_rate`` (defaul
 statistics) a few times a second. ``/tf_static`` is published once, latched (transient
 local), so late subscribers get it. A thread that sleeps on the snapshot queue costs less
 than rclpy timers, and keeps message building out of both the loop and the executor.
+
+From a control process (a :class:`SolutionSource`) the solution is published by the client's
+reader thread the moment its row arrives, from the row itself, and this thread receives only
+the snapshots of the ticks a slower topic is due at: a hand-off per tick to a second thread
+was the largest share of a reference's way to its solution. From a threaded runner the
+thread publishes the solution as well (the loop thread must not).
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ import queue
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from cartesio_msgs.msg import Heartbeat, State, TaskError
@@ -56,6 +62,24 @@ DEPTH = 10
 CATCH_UP = 10
 
 
+#: The slowest the non-solution snapshots arrive (Hz): heartbeat, safety report, errors.
+FLOOR_RATE = 10.0
+
+
+@runtime_checkable
+class SolutionSource(Protocol):
+    """A runner that hands each tick's joint solution to a callback as soon as it has it
+    (:class:`~cartesio_cli.realtime.remote.CoreClient`)."""
+
+    def add_solution_sink(self, sink: Any) -> None:
+        """Call ``sink(tick, q, v)`` for every tick."""
+        ...
+
+    def remove_solution_sink(self, sink: Any) -> None:
+        """Stop calling ``sink``."""
+        ...
+
+
 @dataclass(frozen=True)
 class Rates:
     """Publication rates (Hz); ``None`` for ``solution`` means every control tick."""
@@ -80,7 +104,13 @@ class _Every:
         self.offset = int(phase * self.period) % self.period
         self._last: int | None = None
 
+    def hits(self, tick: int) -> bool:
+        """Whether ``tick`` starts a period (no state: any thread may ask)."""
+        return (tick - self.offset) % self.period == 0
+
     def due(self, tick: int) -> bool:
+        """Whether the topic is due at ``tick``: once per period, even if its first tick
+        was skipped."""
         slot = (tick - self.offset) // self.period
         if slot == self._last:
             return False
@@ -96,14 +126,24 @@ class SnapshotPublisher:
         self.bridge = bridge
         self.rates = rates
         self.tree = tree
-        runner = bridge.runner
+        runner: Any = bridge.runner  # a RealtimeRunner or a CoreClient
         dt = runner.loop.dt
         self.layout = JointLayout.of(runner.loop.robot)
-        self._queue = runner.subscribe(maxsize=256)
         self._solution_every = _Every(rates.solution, dt)
         self._tf_every = _Every(rates.tf, dt, 0.2)
         self._state_every = _Every(rates.state, dt, 0.5)
         self._tasks_every = _Every(rates.tasks, dt, 0.8)
+        self._slower = (
+            self._tf_every,
+            self._state_every,
+            self._tasks_every,
+            _Every(FLOOR_RATE, dt),
+        )
+        self.direct = isinstance(runner, SolutionSource)
+        if self.direct:
+            self._queue = runner.subscribe(maxsize=256, wants=self._slower_topic_due)
+        else:
+            self._queue = runner.subscribe(maxsize=256)
         self._heartbeat_period = 1.0 / rates.heartbeat
         self._next_heartbeat = 0.0
         self.published = 0
@@ -151,14 +191,36 @@ class SnapshotPublisher:
         )
         self._thread = threading.Thread(target=self._run, name="ros-publisher", daemon=True)
         self._thread.start()
+        if self.direct:
+            self._source().add_solution_sink(self._on_solution)
 
     def stop(self) -> None:
-        """Stop the thread (and stop receiving snapshots)."""
+        """Stop the thread (and stop receiving snapshots and solutions)."""
         self._stop.set()
+        if self.direct:
+            self._source().remove_solution_sink(self._on_solution)
         if self._thread is not None:
             self._thread.join(2.0)
             self._thread = None
         self.bridge.runner.unsubscribe(self._queue)
+
+    def _source(self) -> SolutionSource:
+        runner: Any = self.bridge.runner
+        return runner
+
+    def _slower_topic_due(self, tick: int) -> bool:
+        return any(every.hits(tick) for every in self._slower)
+
+    def _on_solution(self, tick: int, q: np.ndarray, v: np.ndarray) -> None:
+        """A tick's solution, on the control-process client's reader thread."""
+        try:
+            self._publish_joints(tick, q, v, stamp_now())
+        except Exception as exc:  # never let one bad message end the reader thread
+            if not self._stop.is_set():
+                self.node.get_logger().error(
+                    f"publishing the solution failed: {type(exc).__name__}: {exc}",
+                    throttle_duration_sec=1.0,
+                )
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -177,8 +239,9 @@ class SnapshotPublisher:
             # newest snapshot only; further behind, fresh beats complete (the bag has all).
             self.skipped += len(waiting) - 1
             try:
-                for older in waiting[-CATCH_UP:-1]:
-                    self._publish_solution(older, stamp_now())
+                if not self.direct:
+                    for older in waiting[-CATCH_UP:-1]:
+                        self._publish_solution(older, stamp_now())
                 self.publish(waiting[-1])
             except Exception as exc:  # never let one bad message end the output thread
                 if self._stop.is_set():
@@ -190,7 +253,8 @@ class SnapshotPublisher:
         """Publish what is due at this snapshot's tick."""
         tick = snapshot.tick
         stamp = stamp_now()
-        self._publish_solution(snapshot, stamp)
+        if not self.direct:
+            self._publish_solution(snapshot, stamp)
         if self._tf_every.due(tick):
             self.tf.publish(self.tree.moving_message(snapshot.q, stamp))
         if self._state_every.due(tick) and self.state.get_subscription_count() > 0:
@@ -206,11 +270,14 @@ class SnapshotPublisher:
             self._drain_errors()
 
     def _publish_solution(self, snapshot: Snapshot, stamp: Any) -> None:
-        if self._solution_every.due(snapshot.tick):
+        self._publish_joints(snapshot.tick, snapshot.q, snapshot.v, stamp)
+
+    def _publish_joints(self, tick: int, q: np.ndarray, v: np.ndarray, stamp: Any) -> None:
+        if self._solution_every.due(tick):
             msg = self._solution_msg
             msg.header.stamp = stamp
-            msg.position = doubles(self.layout.positions(snapshot.q))
-            msg.velocity = doubles(self.layout.velocities(snapshot.v))
+            msg.position = doubles(self.layout.positions(q))
+            msg.velocity = doubles(self.layout.velocities(v))
             self.solution.publish(msg)
             self.published += 1
 

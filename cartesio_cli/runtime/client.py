@@ -44,7 +44,11 @@ class LoopRunner(Protocol):
     a thread) or a :class:`~cartesio_cli.realtime.remote.CoreClient` (in a control process)."""
 
     error: BaseException | None
-    latest: Snapshot | None
+
+    @property
+    def latest(self) -> Snapshot | None:
+        """The newest snapshot."""
+        ...
 
     def submit(self, command: Command) -> Future[Any]:
         """Queue a command; the future completes when the loop applied it."""

@@ -16,6 +16,7 @@ them.
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import threading
@@ -243,6 +244,10 @@ def serve(
     sys.setswitchinterval(min(switch, server.runner.loop.dt / 5))
     try:
         server.start()
+        # Everything built so far (rclpy, the robot model, the endpoints) lives as long as
+        # the server: frozen, out of the collector's way, a full collection takes ~0.1 ms
+        # instead of ~40 (measured in the bridge).
+        gc.freeze()
         if on_ready is not None:
             on_ready(server)
         end = None if duration is None else time.monotonic() + duration
