@@ -76,9 +76,12 @@ def test_the_force_reference_topic_moves_the_hand_by_f_over_k(client: RosClient)
     expected = np.array([8.0, 0.0, -4.0]) / STIFFNESS
     moved = lambda: hand.get_current_pose().translation - start  # noqa: E731
     assert wait_for(lambda: np.linalg.norm(moved() - expected) < 1e-3, 15.0), moved()
+    # read back from the state topic, as it is applied
+    np.testing.assert_array_equal(hand.get_force_reference(), [8.0, 0.0, -4.0, 0.0, 0.0, 0.0])
     # the service path (the proxy's command) takes it back
     hand.set_force_reference([0.0] * 6)
     assert wait_for(lambda: np.linalg.norm(moved()) < 1e-3, 15.0), moved()
+    np.testing.assert_array_equal(hand.get_force_reference(), np.zeros(6))
     assert np.linalg.norm(_settled(hand) - start) < 2e-4
     client.ros.node.destroy_publisher(topic)
 
@@ -104,9 +107,10 @@ def test_a_malformed_force_reference_is_refused_and_the_server_keeps_running(
     )
     with pytest.raises(CartesioError, match="Postural task has no 'set_force_reference'"):
         client.get_task("Postural").set_force_reference([0.0] * 6)
-    with pytest.raises(CartesioError, match="not published over ROS 2 yet"):
-        hand.get_force_reference()
+    with pytest.raises(CartesioError, match="a Postural task has no force reference"):
+        client.get_task("Postural").get_force_reference()
     time.sleep(0.5)  # none of them got through: the hand stays where it was
     assert np.linalg.norm(hand.get_current_pose().translation - start) < 1e-3
+    np.testing.assert_array_equal(hand.get_force_reference(), np.zeros(6))
     client.ros.node.destroy_publisher(topic)
     errors.close()

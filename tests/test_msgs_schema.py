@@ -12,12 +12,13 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, panda_impedance_stack
 
 from cartesio_cli.record import msgs, topics
 from cartesio_cli.record.bag import Bag
 from cartesio_cli.record.recorder import attach_recorder
 from cartesio_cli.session import Session
+from cartesio_cli.stack import problem_from_dict
 
 INSTALLED = Path(sys.prefix) / "share" / "cartesio_msgs" / "msg"
 pytestmark = pytest.mark.skipif(
@@ -58,3 +59,18 @@ def test_a_recorded_task_state_decodes_with_the_installed_interfaces(tmp_path: P
     assert abs(o.x**2 + o.y**2 + o.z**2 + o.w**2 - 1.0) < 1e-9  # decoded at the right offsets
     state = deserialize_message(robot_raw, RobotState)
     assert state.controller == "ik" and state.solver_status == "ok"
+
+
+def test_a_recorded_force_reference_decodes_with_the_installed_interfaces(tmp_path: Path) -> None:
+    from cartesio_msgs.msg import TaskState
+    from rclpy.serialization import deserialize_message
+
+    session = Session.build(problem_from_dict(panda_impedance_stack(400.0), ROOT / "t.yaml"))
+    attach_recorder(session, tmp_path / "bag")
+    session.loop.controller.get_task("Hand").set_force_reference([8.0, 0.0, -4.0, 0.0, 0.5, 0.0])
+    session.run(0.02)
+    with Bag(tmp_path / "bag") as bag:
+        *_, (_, _, hand) = bag.raw(["/cartesian/Hand/state"])
+        _, _, posture = next(bag.raw(["/cartesian/Postural/state"]))
+    assert list(deserialize_message(hand, TaskState).force_reference) == [8, 0, -4, 0, 0.5, 0]
+    assert len(deserialize_message(posture, TaskState).force_reference) == 0

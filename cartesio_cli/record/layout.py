@@ -46,6 +46,11 @@ class TaskLayout:
         blocks = (20 if self.has_pose else 0) + len(self.posture) + (6 if self.force else 0)
         return 5 + 2 * self.rows + blocks
 
+    @property
+    def force_offset(self) -> int:
+        """Where the force reference starts in the row (meaningful if :attr:`force`)."""
+        return self.offset + 5 + 2 * self.rows + (20 if self.has_pose else 0) + len(self.posture)
+
 
 @dataclass
 class JointLayout:

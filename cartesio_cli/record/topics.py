@@ -233,6 +233,7 @@ def _task_plans(layout: Layout, name: str, pose_every: int) -> list[TopicPlan]:
     task = next(t for t in layout.tasks if t.name == name)
     o, rows_n, has_pose = task.offset, task.rows, task.has_pose
     w0, e0, p0 = o + 5, o + 5 + rows_n, o + 5 + 2 * rows_n
+    f0 = task.force_offset
 
     def sources(rows: np.ndarray) -> Sources:
         src = {
@@ -252,6 +253,8 @@ def _task_plans(layout: Layout, name: str, pose_every: int) -> list[TopicPlan]:
                     "twist": rows[:, p0 + 14 : p0 + 20],
                 }
             )
+        if task.force:
+            src["force_reference"] = rows[:, f0 : f0 + 6]
         return src
 
     def build_state(strings: tuple[str, ...]) -> CdrTemplate:
@@ -280,6 +283,10 @@ def _task_plans(layout: Layout, name: str, pose_every: int) -> list[TopicPlan]:
             t.f64_array(None, 6)
         t.strings([])  # posture_names, posture_reference: live topic only
         t.f64_seq(None, 0)
+        if task.force:
+            t.f64_seq("force_reference", 6)
+        else:
+            t.f64_seq(None, 0)
         return t
 
     variant = [o + 2, o + 3, o + 4]

@@ -123,15 +123,6 @@ class RosTaskProxy(TaskProxy):
         msg.header.stamp = stamp_now()
         self._publish(WrenchStamped, names.FORCE_REFERENCE, msg)
 
-    def get_force_reference(self) -> np.ndarray:
-        """Not on the ROS 2 state topic yet (``TaskState`` has no field for it): ask a
-        threaded or in-process client."""
-        raise CartesioError(
-            "the force reference is not published over ROS 2 yet (TaskState has no field for "
-            "it); it is set with set_force_reference or <task>/force_reference",
-            task=self.name,
-        )
-
     def stream_reference_posture(self, posture: dict[str, float]) -> None:
         """Publish a posture on ``<task>/reference`` (JointState)."""
         from sensor_msgs.msg import JointState

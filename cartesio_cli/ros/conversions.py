@@ -190,6 +190,8 @@ def task_state_msg(task: TaskSnapshot, stamp: Time | None = None) -> TaskState:
     if task.posture_reference is not None:
         msg.posture_names = list(task.posture_reference)
         msg.posture_reference = doubles(list(task.posture_reference.values()))
+    if task.force_reference is not None:
+        msg.force_reference = doubles(task.force_reference)
     return msg
 
 
@@ -232,6 +234,9 @@ def task_snapshot_from_msg(msg: TaskState) -> TaskSnapshot:
         reference=pose_from_msg(msg.reference) if msg.has_pose else None,
         velocity_reference=np.asarray(twist_list(msg.velocity_reference)) if msg.has_pose else None,
         posture_reference=posture,
+        force_reference=(
+            np.asarray(msg.force_reference, dtype=float) if len(msg.force_reference) else None
+        ),
     )
 
 

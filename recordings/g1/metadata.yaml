@@ -4,7 +4,7 @@ rosbag2_bagfile_information:
   custom_data:
     cartesio.backend: kinematic
     cartesio.controller: ik
-    cartesio.git: 8f8e0c895ada88447404709595eb4bc924b7cb55
+    cartesio.git: 73b769ec034cb8aa9a4c31459442ed054e983d84
     cartesio.rate: '1000'
     cartesio.robot: robots/g1.yaml
     cartesio.stack: stacks/g1.yaml
@@ -84,7 +84,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /cartesian/LeftFoot/current_reference
@@ -100,7 +100,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /cartesian/RightFoot/current_reference
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /cartesian/Com/current_reference
@@ -132,7 +132,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /cartesian/LeftHand/current_reference
@@ -148,7 +148,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /cartesian/RightHand/current_reference
@@ -164,7 +164,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /cartesian/TorsoOrientation/current_reference
@@ -180,7 +180,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /tf

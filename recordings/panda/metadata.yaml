@@ -4,7 +4,7 @@ rosbag2_bagfile_information:
   custom_data:
     cartesio.backend: kinematic
     cartesio.controller: ik
-    cartesio.git: 8f8e0c895ada88447404709595eb4bc924b7cb55
+    cartesio.git: 73b769ec034cb8aa9a4c31459442ed054e983d84
     cartesio.rate: '1000'
     cartesio.robot: robots/panda.yaml
     cartesio.stack: stacks/panda.yaml
@@ -84,7 +84,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /cartesian/EndEffector/current_reference
@@ -100,7 +100,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: cartesio_msgs/msg/TaskState
       type_description_hash: 
-        RIHS01_5af79855558b97c11d20b7809f8922b06e7c1301815b6d2a58186b29ef5e0c35
+        RIHS01_d072db93d9a02699e3a011cf03f455f63397aeba5cf4dc27507210d58a0a3e1d
   - message_count: 301
     topic_metadata:
       name: /tf

@@ -17,3 +17,5 @@ geometry_msgs/Pose pose
 geometry_msgs/Twist velocity_reference
 string[] posture_names    # Postural: reference posture by joint name (topics only; bags
 float64[] posture_reference  # record the joints in /joint_states)
+float64[] force_reference # Interaction, Force: the wrench reference [f, tau] in world axes
+                          # (6 numbers); empty for the other types
