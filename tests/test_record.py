@@ -242,3 +242,59 @@ def test_plot_and_info(panda_bag: Path, tmp_path: Path) -> None:
     assert info.exit_code == 0, info.output
     assert "duration 0.600 s" in info.output and "/joint_states" in info.output
     assert re.search(r"/cartesian/EndEffector/state .*TaskState .* 601 ", info.output)
+
+
+def _core_recording(folder: Path, backend: str, copy_rows: bool) -> tuple[Path, int]:
+    """A Panda moving for 0.3 s, ticked through a control core (as its process does, without
+    the pacing) and recorded; ``copy_rows=False`` makes the recorder encode its own rows.
+    The bag, and how many ticks had the core's row copied."""
+    from cartesio_cli.control_process.core import ControlCore
+    from cartesio_cli.record.recorder import BagRecording
+    from cartesio_cli.runtime.commands import pose_to_dict
+    from cartesio_cli.runtime.snapshot import task_frames
+
+    session = Session.build(ROOT / "stacks" / "panda.yaml", backend=backend)
+    loop = session.loop
+    core = ControlCore(
+        session, f"rows-{folder.name}-{backend}-{copy_rows}", frames=task_frames(loop)
+    )
+    recording = session.attach(BagRecording(folder, runner=core, realtime=False))
+    recorder = recording.recorder
+    assert recorder is not None and recorder._published is core
+    if not copy_rows:
+        recorder._published = None
+    copied = []
+    original = recorder._copies
+
+    def counted(published: Any) -> bool:
+        copied.append(original(published))
+        return copied[-1]
+
+    recorder._copies = counted  # type: ignore[method-assign]
+    hand = loop.controller.get_task("EndEffector")
+    target = hand.get_current_pose()
+    target.translation[2] -= 0.05
+    loop.commands.submit(
+        Command("set_pose_reference", "EndEffector", {"pose": pose_to_dict(target)})
+    )
+    for tick in range(300):
+        loop.tick()
+        core._publish(float(tick))  # a fixed wall stamp: the bags can be equal
+    session.close()
+    core.close()
+    return folder, sum(copied)
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_a_control_process_recording_copies_the_published_rows_to_the_bit(
+    backend: str, tmp_path: Path
+) -> None:
+    """The row the loop publishes for its clients is the bag's (the recorder adds only the
+    simulation block): the same run recorded both ways gives the same bag, every number."""
+    copied, n = _core_recording(tmp_path / "copied", backend, copy_rows=True)
+    encoded, none = _core_recording(tmp_path / "encoded", backend, copy_rows=False)
+    assert n == 300 and none == 0
+    report = diff_bags(encoded, copied, tol=0.0)
+    assert report.ok, [t for t in report.topics if not t.ok]
+    assert {t.topic for t in report.topics} >= {topics.JOINT_STATES, "/cartesian/EndEffector/state"}
+    assert all(t.max_abs == 0.0 for t in report.topics)

@@ -149,7 +149,8 @@ class ControlCore:
         self._done: collections.deque[tuple[int, Any, Future[Any]]] = collections.deque()
         self._next_client = 1
         self._stop = threading.Event()
-        self._strings = StringTable(self._new_string)
+        self.strings = StringTable(self._new_string)  # shared with a recorder's rows
+        self.row_tick = -1  # the tick :attr:`row` holds (a recorder copies it)
         self.loop.robot.update(self.loop.q)
         first = take_snapshot(self.loop, 0.0, frames)
         layout = layout_for(self.loop, first)
@@ -159,6 +160,7 @@ class ControlCore:
         self._controller_id = id(self.loop.controller)
         self._fits = True  # the running controller's snapshots fit the ring's slots
         self._row = np.zeros(self.ring.payload_floats)
+        self.row: np.ndarray = self._row[:0]  # the last tick's row, as published
         self._publish(time.perf_counter())
         self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         try:
@@ -190,8 +192,8 @@ class ControlCore:
                 f"a snapshot needs {layout.width} floats, more than the ring's slots hold "
                 f"({self.ring.payload_floats}): the new controller has too many tasks"
             )
-        self._encoder = RowEncoder(layout, self._strings)
-        self._layout = layout
+        self._encoder = RowEncoder(layout, self.strings)
+        self.layout = layout
         data = layout.to_dict()
         self._catalog = Catalog(self.ring.written, data, dict(self._catalog.strings))
         self.ring.put_event(protocol.event("layout", layout=data))
@@ -206,7 +208,7 @@ class ControlCore:
             self._fits = True
             snapshot = take_snapshot(loop, loop.last_compute_time, self.frames, started)
             if not self._encoder.matches(snapshot):
-                version = self._layout.version + 1
+                version = self.layout.version + 1
                 try:
                     self._use_layout(layout_for(loop, snapshot, version=version))
                 except CartesioError as exc:  # too wide for the ring: the loop goes on
@@ -214,8 +216,9 @@ class ControlCore:
                     self._fits = False
         if not self._fits:
             return  # this controller's snapshots do not fit the ring (a fault says so)
-        row = self._row[: self._layout.width]
+        row = self.row = self._row[: self.layout.width]
         self._encoder.encode_live(loop, started, row)
+        self.row_tick = loop.ticks
         self.ring.put_row(row)
         for sink in self._sinks:
             sink(loop, started)

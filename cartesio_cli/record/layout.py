@@ -11,7 +11,7 @@ JSON-friendly) tells the writer process where each field sits and how to name th
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -137,11 +137,12 @@ class Layout:
 
 
 class StringTable:
-    """Codes for strings; ``on_new(code, text)`` is called the first time a string is seen."""
+    """Codes for strings; ``on_new(code, text)`` is called the first time a string is seen
+    (one table can serve several row streams: :meth:`listen`)."""
 
     def __init__(self, on_new: Callable[[int, str], None]) -> None:
         self.codes: dict[str, int] = {}
-        self._on_new = on_new
+        self._listeners = [on_new]
 
     def code(self, text: str) -> int:
         """The code of ``text`` (assigned on first use)."""
@@ -149,8 +150,25 @@ class StringTable:
         if code is None:
             code = len(self.codes)
             self.codes[text] = code
-            self._on_new(code, text)
+            for on_new in self._listeners:
+                on_new(code, text)
         return code
+
+    def listen(self, on_new: Callable[[int, str], None]) -> None:
+        """Call ``on_new`` for every code there is (at once) and every new one."""
+        for text, code in list(self.codes.items()):
+            on_new(code, text)
+        self._listeners.append(on_new)
+
+
+def same_up_to_sim(a: Layout, b: Layout) -> bool:
+    """Whether rows of ``a`` and ``b`` agree up to the simulation block (head, state, tasks,
+    frames): a row of one is then a prefix of the other's."""
+
+    def strip(layout: Layout) -> Layout:  # width -1: not recomputed, compared equal
+        return replace(layout, sim=False, objects=[], version=0, width=-1)
+
+    return strip(a) == strip(b)
 
 
 def layout_for(loop: Any, snapshot: Snapshot, sim: Any | None = None, version: int = 0) -> Layout:
@@ -257,7 +275,7 @@ class RowEncoder:
                 row[o : o + 6] = task.force_reference
         self._frames(row, snapshot.frames)
         if self.sim is not None:
-            self._encode_sim(row)
+            self.encode_sim(row)
 
     def encode_live(self, loop: Any, started: float, row: np.ndarray) -> None:
         """Write the state of ``loop`` now into ``row``: what :meth:`encode` writes for
@@ -291,7 +309,7 @@ class RowEncoder:
             row[o : o + 7] = pin.SE3ToXYZQUAT(robot.data.oMf[frame])
             o += 7
         if self.sim is not None:
-            self._encode_sim(row)
+            self.encode_sim(row)
 
     def _bind(self, controller: Any, robot: Any) -> None:
         """Resolve, once per controller, each task's handle and where its blocks sit."""
@@ -346,7 +364,8 @@ class RowEncoder:
             row[o : o + 7] = pin.SE3ToXYZQUAT(frames[name])
             o += 7
 
-    def _encode_sim(self, row: np.ndarray) -> None:
+    def encode_sim(self, row: np.ndarray) -> None:
+        """Write the simulation block (measured state, objects, contacts) of ``row``."""
         lay, sim = self.layout, self.sim
         assert sim is not None
         o = lay.sim_offset

@@ -7,6 +7,10 @@ a child process (:mod:`~cartesio_cli.record.writer`), so they do not compete wit
 control loop for the GIL. A real-time recorder drops (and counts) rather than wait when the
 ring is full; an offline one waits.
 
+In a control process the loop has already written the tick's row for its clients
+(:class:`PublishedRows`): the recorder then shares its string codes and copies that row
+instead of encoding it a second time, adding only the simulation block.
+
 If this process dies (even ``kill -9``), the writer sees its stdin close and finishes the
 bag with everything committed to the ring.
 """
@@ -23,19 +27,36 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from cartesio_cli.backends.base import simulation_of
 from cartesio_cli.errors import CartesioError
-from cartesio_cli.record.layout import Layout, RowEncoder, StringTable, layout_for
+from cartesio_cli.record.layout import (
+    Layout,
+    RowEncoder,
+    StringTable,
+    layout_for,
+    same_up_to_sim,
+)
 from cartesio_cli.record.ring import Ring
 from cartesio_cli.robot.description import viewer_urdf
 from cartesio_cli.runtime.commands import QUERIES, Command
 from cartesio_cli.runtime.snapshot import Snapshot, take_snapshot
 
 STORAGES = ("mcap", "sqlite3")
+
+
+@runtime_checkable
+class PublishedRows(Protocol):
+    """A runner that writes every tick's row itself (the control process's
+    :class:`~cartesio_cli.control_process.core.ControlCore`)."""
+
+    strings: StringTable  # the codes of its rows' strings
+    layout: Layout  # of its rows (no simulation block)
+    row: np.ndarray  # the row of tick :attr:`row_tick`
+    row_tick: int
 
 
 @dataclass(frozen=True)
@@ -100,6 +121,8 @@ class Recorder:
         self._sim: Any = None
         self._layout_version = 0
         self._encoded_controller: Any = None  # the controller record_tick's layout is for
+        self._published: PublishedRows | None = None  # rows the loop writes anyway
+        self._prefix: tuple[Any, Any, bool] = (None, None, False)  # layouts compared, answer
         self._previous_sigterm: Any = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -109,17 +132,21 @@ class Recorder:
         frames: tuple[str, ...] = (),
         sim: Any = None,
         record_first: bool = True,
+        published: PublishedRows | None = None,
     ) -> None:
         """Spawn the writer for ``loop`` (not running in another thread yet).
 
         ``record_first`` records the loop's current state at once (offline runs; a runner
-        publishes its own first snapshot when it starts).
+        publishes its own first snapshot when it starts). ``published``: the runner's own
+        rows, copied instead of encoded again while their layout is this recording's.
         """
         if self._proc is not None:
             raise CartesioError("the recorder is already started")
         self.loop = loop
         self._frames = frames
         self._sim = sim
+        if published is not None:
+            self._strings = published.strings  # the same codes: its rows can be copied
         loop.robot.update(loop.q)
         first = take_snapshot(loop, 0.0, frames)
         layout = layout_for(loop, first, sim)
@@ -160,6 +187,9 @@ class Recorder:
             self._proc.wait(5)
             raise CartesioError(f"the bag writer did not start (got {answer!r})", file=self.path)
         self._alive.set()
+        if published is not None:
+            published.strings.listen(self._new_string)  # the codes so far, then the new ones
+            self._published = published
         atexit.register(self.close)
         self._install_sigterm()
         if record_first:
@@ -295,8 +325,24 @@ class Recorder:
         encoder, ring = self._encoder, self._ring
         if encoder is None or ring is None or not self._alive.is_set():
             return
-        encoder.encode_live(loop, started, self._row)
+        published = self._published
+        if published is not None and published.row_tick == loop.ticks and self._copies(published):
+            width = published.layout.width
+            self._row[:width] = published.row[:width]
+            if self._sim is not None:
+                encoder.encode_sim(self._row)
+        else:
+            encoder.encode_live(loop, started, self._row)
         ring.put_row(self._row, block=self._block(), alive=self._alive)
+
+    def _copies(self, published: PublishedRows) -> bool:
+        """Whether the published rows are this recording's up to the simulation block
+        (compared again only when either layout changes)."""
+        assert self._encoder is not None
+        ours, theirs = self._encoder.layout, published.layout
+        if self._prefix[0] is not ours or self._prefix[1] is not theirs:
+            self._prefix = (ours, theirs, same_up_to_sim(ours, theirs))
+        return self._prefix[2]
 
     def observe(self, loop: Any) -> None:
         """Session observer (offline runs): snapshot the loop after its tick and record it."""
@@ -401,7 +447,14 @@ class BagRecording:
         options = {"realtime": runner is not None, **self.options}
         recorder = Recorder(self.path, collect_metadata(session, self.stack_text), **options)
         frames: tuple[str, ...] = runner.frames if runner is not None else ()
-        recorder.start(loop, frames, simulation_of(session.backend), record_first=runner is None)
+        published = runner if isinstance(runner, PublishedRows) else None
+        recorder.start(
+            loop,
+            frames,
+            simulation_of(session.backend),
+            record_first=runner is None,
+            published=published,
+        )
         loop.command_listeners.append(recorder.on_command)
         loop.transition_listeners.append(recorder.record_transition)
         if runner is not None:
