@@ -146,6 +146,34 @@ def test_each_tick_s_solution_reaches_the_sinks_and_snapshots_only_the_ticks_wan
     assert len(ticks) > 0.9 * (ticks[-1] - ticks[0] + 1)  # (almost) every tick, not a sample
 
 
+def test_a_raising_sink_is_counted_and_a_stalled_reader_sends_only_the_newest_solutions(
+    core: CoreProcess,
+) -> None:
+    with CoreClient(core.name, "observer") as client:
+        ticks: list[int] = []
+        stalled = []
+
+        def broken(tick: int, q: np.ndarray, v: np.ndarray) -> None:
+            raise ValueError("a sink bug")
+
+        def slow_once(tick: int, q: np.ndarray, v: np.ndarray) -> None:
+            if not stalled:
+                stalled.append(tick)
+                time.sleep(0.3)  # ~300 rows pile up behind the reader
+
+        for sink in (broken, slow_once, lambda tick, q, v: ticks.append(tick)):
+            client.add_solution_sink(sink)
+        time.sleep(0.8)
+        assert client.running and client.callback_errors > 100
+        assert client.last_callback_error == "ValueError: a sink bug"
+        client.submit(Command("set_lambda", "Hand", {"value": 0.3})).result(2.0)  # still served
+    assert len(set(ticks)) == len(ticks)  # no solution twice
+    skipped = int(np.diff(ticks).max())
+    assert 200 < skipped < 320, skipped  # the backlog's older solutions were left out...
+    after = ticks[ticks.index(stalled[0]) + 1 :]
+    assert after[0] - stalled[0] == skipped and len(after) > 100  # ...right after the stall
+
+
 def test_a_killed_client_neither_stops_nor_slows_the_loop_and_its_stream_expires(
     core: CoreProcess,
 ) -> None:

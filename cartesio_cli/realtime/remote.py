@@ -46,8 +46,11 @@ if TYPE_CHECKING:
 LIVENESS_CHECK = 0.02  # s the reader waits for a tick's signal before it looks again
 
 #: ``sink(tick, q, v)``: a tick's joint solution, called on the reader thread (must not block;
-#: the arrays are the row's own, never reused).
+#: the arrays are read-only views of the row's private copy, which the snapshot decodes too).
 SolutionSink = Callable[[int, np.ndarray, np.ndarray], None]
+#: Most rows of one backlog whose solution still reaches the sinks, the newest ones (after a
+#: stall of the reader: the older ones would only delay the newest, stamped as if fresh).
+SOLUTION_CATCH_UP = 10
 
 
 @dataclass(frozen=True)
@@ -127,10 +130,12 @@ class CoreClient:
         self.source = source
         self.frames: tuple[str, ...] = ()
         self.error: BaseException | None = None
-        self._row: np.ndarray | None = None  # the newest tick's row, as it came
+        # The newest row, its layout and (once asked for) its snapshot, replaced as a whole:
+        # any thread may decode it, none waits for another.
+        self._newest: list[Any] = [None, None, None]
         self._row_tick = -1
-        self._decoded: Snapshot | None = None  # the newest row decoded (on first use)
-        self._decode_lock = threading.Lock()
+        self.callback_errors = 0  # sinks and ``wants`` that raised (they never stop the reader)
+        self.last_callback_error = ""
         self._queue = ByteQueue.create()
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self._sock.settimeout(timeout)
@@ -163,7 +168,7 @@ class CoreClient:
         self._subscribers: list[tuple[queue.Queue[Snapshot], Callable[[int], bool] | None]] = []
         self._solution_sinks: list[SolutionSink] = []
         self._stop = threading.Event()
-        self._last_row = -2
+        self._last_index = -2  # of the last ring record (row or event) read
         self._thread = threading.Thread(
             target=self._follow, name="cartesio-core-reader", daemon=True
         )
@@ -234,21 +239,27 @@ class CoreClient:
         """A queue that receives the snapshot of every tick, or of the ticks ``wants(tick)``
         is true for (called on the reader thread: keep it cheap); dropping when full."""
         q: queue.Queue[Snapshot] = queue.Queue(maxsize)
-        self._subscribers = [*self._subscribers, (q, wants)]  # the reader iterates a copy
+        with self._lock:  # copied, never changed in place: the reader iterates its own
+            self._subscribers = [*self._subscribers, (q, wants)]
         return q
 
     def unsubscribe(self, q: queue.Queue[Snapshot]) -> None:
         """Stop delivering to ``q``."""
-        self._subscribers = [s for s in self._subscribers if s[0] is not q]
+        with self._lock:
+            self._subscribers = [s for s in self._subscribers if s[0] is not q]
 
     def add_solution_sink(self, sink: SolutionSink) -> None:
         """Call ``sink(tick, q, v)`` on the reader thread for every tick, as soon as its row
-        arrives (before any snapshot is decoded)."""
-        self._solution_sinks = [*self._solution_sinks, sink]
+        arrives (before any snapshot is decoded); after a stall of the reader, for the newest
+        :data:`SOLUTION_CATCH_UP` ticks of the backlog only. A sink that raises is counted
+        (:attr:`callback_errors`), never stops the reader."""
+        with self._lock:
+            self._solution_sinks = [*self._solution_sinks, sink]
 
     def remove_solution_sink(self, sink: SolutionSink) -> None:
         """Stop calling ``sink``."""
-        self._solution_sinks = [s for s in self._solution_sinks if s != sink]
+        with self._lock:
+            self._solution_sinks = [s for s in self._solution_sinks if s != sink]
 
     def wait_for_tick(self, tick: int, timeout: float) -> Snapshot | None:
         """Block until a snapshot of tick >= ``tick`` arrives; None on timeout or loop end."""
@@ -280,9 +291,15 @@ class CoreClient:
         try:
             while not self._stop.is_set():
                 self._wait_for_tick_signal()
-                for record in self._reader.poll(self.ring.slots):
+                records = list(self._reader.poll(self.ring.slots))
+                rows_left = sum(record.row is not None for record in records)
+                for record in records:
+                    if record.index != self._last_index + 1:
+                        self.timing.gap()  # a lost record: no period across it
+                    self._last_index = record.index
                     if record.row is not None:
-                        self._on_row(record.index, record.row)
+                        rows_left -= 1
+                        self._on_row(record.row, to_sinks=rows_left < SOLUTION_CATCH_UP)
                     elif record.data is not None:
                         self._on_event(record.data)
         except BaseException as exc:  # the loop's end (or a bug here): every waiter hears it
@@ -304,35 +321,48 @@ class CoreClient:
         if not data:
             raise ConnectionError(f"control process '{self.name}' (pid {self.pid}) ended")
 
-    def _on_row(self, index: int, row: np.ndarray) -> None:
+    def _on_row(self, row: np.ndarray, to_sinks: bool) -> None:
+        row.setflags(write=False)  # shared by the sinks and the snapshot
         tick, q, v = self._decoder.solution(row)
-        for solution_sink in self._solution_sinks:
-            solution_sink(tick, q, v)
-        if index != self._last_row + 1:
-            self.timing.gap()  # a lost row: no period across it
-        self._last_row = index
+        if to_sinks:
+            for solution_sink in self._solution_sinks:
+                self._guarded(solution_sink, tick, q, v)
         started, compute = self._decoder.timing(row)
         self.timing.record(started, compute, 0.0)
         self.timing.overruns = self.status("overruns")
-        with self._decode_lock:
-            self._row, self._decoded = row, None
+        newest = self._newest = [row, self._decoder.layout, None]
         with self._published:
             self._row_tick = tick
             self._published.notify_all()
-        snapshot = None
+        snapshot: Snapshot | None = None
         for subscriber, wants in self._subscribers:
-            if wants is None or wants(tick):
-                snapshot = snapshot or self._decode_newest()
-                if snapshot is None:
-                    return
-                with contextlib.suppress(queue.Full):  # a slow subscriber loses, never stalls
-                    subscriber.put_nowait(snapshot)
+            if wants is not None and not self._guarded(wants, tick):
+                continue
+            snapshot = snapshot or self._snapshot_of(newest)
+            with contextlib.suppress(queue.Full):  # a slow subscriber loses, never stalls
+                subscriber.put_nowait(snapshot)
+
+    def _guarded(self, callback: Callable[..., Any], *args: Any) -> Any:
+        """``callback(*args)``; False, counted, if it raises (a bug of its own, not the loop's
+        end: the reader goes on)."""
+        try:
+            return callback(*args)
+        except Exception as exc:
+            self.callback_errors += 1
+            self.last_callback_error = f"{type(exc).__name__}: {exc}"
+            return False
 
     def _decode_newest(self) -> Snapshot | None:
-        with self._decode_lock:
-            if self._decoded is None and self._row is not None:
-                self._decoded = self._decoder.decode(self._row)
-            return self._decoded
+        newest = self._newest  # one list per row: a newer row never mixes in
+        return None if newest[0] is None else self._snapshot_of(newest)
+
+    def _snapshot_of(self, newest: list[Any]) -> Snapshot:
+        """``[row, layout, snapshot]``'s snapshot, decoded on first use (by two threads at
+        worst, to the same result)."""
+        if newest[2] is None:
+            newest[2] = self._decoder.decode(newest[0], newest[1])
+        snapshot: Snapshot = newest[2]
+        return snapshot
 
     def _on_event(self, data: bytes) -> None:
         message = json.loads(data)
@@ -351,7 +381,6 @@ class CoreClient:
         elif kind == "string":
             self._strings[int(message["code"])] = str(message["text"])
         elif kind == "layout":
-            self._decode_newest()  # the row before the change, with its own layout
             self._decoder.layout = Layout.from_dict(message["layout"])
         elif kind == "fault":
             self.loop.last_fault = str(message.get("text", ""))

@@ -165,7 +165,9 @@ def same_up_to_sim(a: Layout, b: Layout) -> bool:
     """Whether rows of ``a`` and ``b`` agree up to the simulation block (head, state, tasks,
     frames): a row of one is then a prefix of the other's."""
 
-    def strip(layout: Layout) -> Layout:  # width -1: not recomputed, compared equal
+    # width -1 is kept as given: a width of 0 would be recomputed, and the recomputation
+    # writes the offsets into the TaskLayouts the copy shares with the original.
+    def strip(layout: Layout) -> Layout:
         return replace(layout, sim=False, objects=[], version=0, width=-1)
 
     return strip(a) == strip(b)
@@ -400,10 +402,13 @@ class RowDecoder:
     def _text(self, code: float) -> str:
         return self.strings.get(int(code), "?")
 
-    def solution(self, row: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    def solution(
+        self, row: np.ndarray, layout: Layout | None = None
+    ) -> tuple[int, np.ndarray, np.ndarray]:
         """A row's tick and joint solution ``(tick, q, v)``, without decoding the rest (the
         arrays are views of ``row``)."""
-        o, nq, nv = self.layout.q_offset, self.layout.nq, self.layout.nv
+        lay = layout or self.layout
+        o, nq, nv = lay.q_offset, lay.nq, lay.nv
         return int(row[0]), row[o : o + nq], row[o + nq : o + nq + nv]
 
     @staticmethod
@@ -411,10 +416,10 @@ class RowDecoder:
         """When a row's tick started (``perf_counter``) and its compute time, in seconds."""
         return float(row[3]), float(row[2])
 
-    def decode(self, row: np.ndarray) -> Snapshot:
-        """The snapshot a row holds (arrays are copies: the row may be reused)."""
-        lay, text = self.layout, self._text
-        o, nq, nv = lay.q_offset, lay.nq, lay.nv
+    def decode(self, row: np.ndarray, layout: Layout | None = None) -> Snapshot:
+        """The snapshot a row holds (arrays are copies: the row may be reused); ``layout``:
+        the row's, if not the current one (a row read before a layout change)."""
+        lay, text = layout or self.layout, self._text
         tasks: dict[str, TaskSnapshot] = {}
         for t in lay.tasks:
             p = t.offset
@@ -448,8 +453,9 @@ class RowDecoder:
                 posture_reference=posture,
                 force_reference=force,
             )
-        tick, q, v = self.solution(row)
+        tick, q, v = self.solution(row, lay)
         started, compute = self.timing(row)
+        com = lay.q_offset + lay.nq + lay.nv
         return Snapshot(
             tick=tick,
             time=float(row[1]),
@@ -457,7 +463,7 @@ class RowDecoder:
             q=q.copy(),
             v=v.copy(),
             joint_names=self.joint_names,
-            com=row[o + nq + nv : o + nq + nv + 3].copy(),
+            com=row[com : com + 3].copy(),
             tasks=tasks,
             solver_status=text(row[5]),
             compute_time=compute,

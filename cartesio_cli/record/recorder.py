@@ -55,7 +55,7 @@ class PublishedRows(Protocol):
 
     strings: StringTable  # the codes of its rows' strings
     layout: Layout  # of its rows (no simulation block)
-    row: np.ndarray  # the row of tick :attr:`row_tick`
+    row: np.ndarray  # the row of tick :attr:`row_tick` (a reused buffer: read it in the sink)
     row_tick: int
 
 

@@ -62,8 +62,9 @@ DEPTH = 10
 CATCH_UP = 10
 
 
-#: The slowest the non-solution snapshots arrive (Hz): heartbeat, safety report, errors.
-FLOOR_RATE = 10.0
+#: The slowest the non-solution snapshots arrive (Hz): twice the safety report's 10 Hz (so
+#: that it never waits a whole extra period) and at least twice the heartbeat's rate.
+FLOOR_RATE = 20.0
 
 
 @runtime_checkable
@@ -137,7 +138,7 @@ class SnapshotPublisher:
             self._tf_every,
             self._state_every,
             self._tasks_every,
-            _Every(FLOOR_RATE, dt),
+            _Every(max(FLOOR_RATE, 2 * rates.heartbeat), dt),
         )
         self.direct = isinstance(runner, SolutionSource)
         if self.direct:

@@ -247,6 +247,7 @@ def serve(
         # Everything built so far (rclpy, the robot model, the endpoints) lives as long as
         # the server: frozen, out of the collector's way, a full collection takes ~0.1 ms
         # instead of ~40 (measured in the bridge).
+        gc.collect()
         gc.freeze()
         if on_ready is not None:
             on_ready(server)
@@ -259,6 +260,7 @@ def serve(
         error = server.runner.error
     finally:
         summary = server.stop()
+        gc.unfreeze()
         sys.setswitchinterval(switch)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
