@@ -220,6 +220,7 @@ def replay(
     from cartesio_cli.record.diff import diff_bags
     from cartesio_cli.replay import replay as run_replay
 
+    topic_tols = _assignments(topic_tol, "--topic-tol")  # checked before the run, diff or not
     target = out or bag.with_name(bag.name + "-replay")
     if target.exists():
         if not force:
@@ -229,7 +230,7 @@ def replay(
         result = run_replay(bag, target, stack=stack, backend=backend)
     console.print(f"replayed {result.ticks} ticks, {result.commands} commands → {result.path}")
     if check:
-        _gate(diff_bags(bag, target, tol=tol, topic_tol=_assignments(topic_tol, "--topic-tol")))
+        _gate(diff_bags(bag, target, tol=tol, topic_tol=topic_tols))
 
 
 def plot(

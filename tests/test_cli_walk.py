@@ -10,6 +10,7 @@ within its timeout, with no traceback and no internal error (code 3).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import subprocess
@@ -92,6 +93,7 @@ def _cases(tmp: Path) -> list[dict[str, Any]]:
     bad_files = _bad_files(tmp)
     unwritable = str(Path(bad_files["binary"]) / "out")  # a path under a regular file
     cases: list[dict[str, Any]] = []
+    replays = itertools.count()  # each replay writes a bag of its own, under tmp
     for path, command in _leaf_commands():
         name = " ".join(path)
         arguments = [p for p in command.params if not p.opts[0].startswith("-")]
@@ -107,7 +109,10 @@ def _cases(tmp: Path) -> list[dict[str, Any]]:
             values = {a.name: VALID_ARGS.get(a.name, "x") for a in arguments}
             values.update(replace or {})
             positional = [values[a.name] for a in arguments]
-            return [*path, *positional, *QUICK.get(name, []), *extra]
+            quick = QUICK.get(name, [])
+            if name == "replay" and "--out" not in extra:
+                quick = [*quick, "--out", str(tmp / f"replay-{next(replays)}")]
+            return [*path, *positional, *quick, *extra]
 
         cases.append({"argv": [*path, "--no-such-option"], "why": "unknown option"})
         for argument in arguments:
