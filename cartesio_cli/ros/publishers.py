@@ -30,6 +30,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
+from cartesio_cli.realtime.remote import SOLUTION_CATCH_UP
 from cartesio_cli.robot.description import viewer_urdf
 from cartesio_cli.ros import names
 from cartesio_cli.ros.bridge import LoopBridge
@@ -58,8 +59,8 @@ STATIC_QOS = QoSProfile(
 TF_QOS = QoSProfile(depth=100)
 DEPTH = 10
 #: Most snapshots whose solution is still published when the publisher is behind (each costs
-#: a few tens of µs: a longer backlog would only delay the newest).
-CATCH_UP = 10
+#: a few tens of µs: a longer backlog would only delay the newest): the client's own rule.
+CATCH_UP = SOLUTION_CATCH_UP
 
 
 #: The slowest the non-solution snapshots arrive (Hz): twice the safety report's 10 Hz (so
@@ -140,7 +141,11 @@ class SnapshotPublisher:
             self._tasks_every,
             _Every(max(FLOOR_RATE, 2 * rates.heartbeat), dt),
         )
-        self.direct = isinstance(runner, SolutionSource)
+        # a control process's client: the solution goes out from its reader thread
+        self._solutions: SolutionSource | None = (
+            runner if isinstance(runner, SolutionSource) else None
+        )
+        self.direct = self._solutions is not None
         if self.direct:
             self._queue = runner.subscribe(maxsize=256, wants=self._slower_topic_due)
         else:
@@ -192,22 +197,18 @@ class SnapshotPublisher:
         )
         self._thread = threading.Thread(target=self._run, name="ros-publisher", daemon=True)
         self._thread.start()
-        if self.direct:
-            self._source().add_solution_sink(self._on_solution)
+        if self._solutions is not None:
+            self._solutions.add_solution_sink(self._on_solution)
 
     def stop(self) -> None:
         """Stop the thread (and stop receiving snapshots and solutions)."""
         self._stop.set()
-        if self.direct:
-            self._source().remove_solution_sink(self._on_solution)
+        if self._solutions is not None:
+            self._solutions.remove_solution_sink(self._on_solution)
         if self._thread is not None:
             self._thread.join(2.0)
             self._thread = None
         self.bridge.runner.unsubscribe(self._queue)
-
-    def _source(self) -> SolutionSource:
-        runner: Any = self.bridge.runner
-        return runner
 
     def _slower_topic_due(self, tick: int) -> bool:
         return any(every.hits(tick) for every in self._slower)
