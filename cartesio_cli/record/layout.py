@@ -316,7 +316,8 @@ class RowEncoder:
     def _bind(self, controller: Any, robot: Any) -> None:
         """Resolve, once per controller, each task's handle and where its blocks sit."""
         self._plan = []
-        for name, (o, rows, has_pose, joints, force) in zip(self._names, self._tasks, strict=True):
+        tasks = zip(self._names, self._tasks, self.layout.tasks, strict=True)
+        for name, (o, rows, has_pose, joints, force), task_layout in tasks:
             handle = controller.get_task(name)
             if has_pose and not isinstance(handle, ReferenceHandle):
                 raise TypeError(f"task '{name}' has a pose block but no pose reference")
@@ -325,7 +326,7 @@ class RowEncoder:
             if force and not isinstance(handle, ForceReferenceMixin):
                 raise TypeError(f"task '{name}' has a force block but no force reference")
             pose_at = o + 5 + 2 * rows if has_pose else 0
-            force_at = o + 5 + 2 * rows + (20 if has_pose else 0) + joints if force else 0
+            force_at = task_layout.force_offset if force else 0
             self._plan.append((handle, handle.task, o, rows, pose_at, joints, force_at))
         self._frame_ids = [robot.frame_id(name) for name in self.layout.frames]
         self._bound = controller

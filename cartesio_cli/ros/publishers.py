@@ -145,7 +145,6 @@ class SnapshotPublisher:
         self._solutions: SolutionSource | None = (
             runner if isinstance(runner, SolutionSource) else None
         )
-        self.direct = self._solutions is not None
         if self.direct:
             self._queue = runner.subscribe(maxsize=256, wants=self._slower_topic_due)
         else:
@@ -209,6 +208,11 @@ class SnapshotPublisher:
             self._thread.join(2.0)
             self._thread = None
         self.bridge.runner.unsubscribe(self._queue)
+
+    @property
+    def direct(self) -> bool:
+        """Whether the solution is published from the client's reader thread, not here."""
+        return self._solutions is not None
 
     def _slower_topic_due(self, tick: int) -> bool:
         return any(every.hits(tick) for every in self._slower)
